@@ -1,0 +1,1 @@
+//! nuScenes data layer: schema, loader, `.pcd` codec, scene iteration, boxes.

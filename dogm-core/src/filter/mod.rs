@@ -1,0 +1,1 @@
+//! The radar-centric DOGM filter.

@@ -1,0 +1,380 @@
+//! Grid geometry and the DOGMap container — the one owner of cell ↔ metric transforms.
+//!
+//! Conventions (every crate uses these, none re-derives them):
+//! - A grid is square, `side × side` cells, `side = round(extent_m / resolution_m)`.
+//! - Cell index `c = ix + side * iy`; `ix` runs along the frame's x axis, `iy` along its y axis
+//!   (row-major with `iy` as the row). Planes are stored channel-major: `[state][iy][ix]`, which is
+//!   exactly the `.npy` layout `4 × H × W` (H = rows = iy, W = columns = ix).
+//! - Channel order everywhere: 0 unknown, 1 free, 2 static, 3 dynamic ([`CellState`]).
+//! - [`GridFrame::World`]: world-(odometry-)aligned grid; cell `(ix, iy)` covers world x in
+//!   `[(o_x + ix)·res, (o_x + ix + 1)·res)` and likewise y, with `origin_cell = (o_x, o_y)`.
+//! - [`GridFrame::Ego`]: the ego-rotated view, flat (yaw-only) ego frame, ego at the grid centre,
+//!   x forward, y left; cell `(ix, iy)` centre at `((ix + 0.5)·res − extent/2, (iy + 0.5)·res − extent/2)`.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::GridError;
+
+/// Number of cell states (unknown, free, static, dynamic).
+pub const NUM_STATES: usize = 4;
+
+/// The four DOGM cell states, in channel order.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[repr(u8)]
+pub enum CellState {
+    /// Never observed, or evidence has aged away.
+    Unknown = 0,
+    /// Observed free space.
+    Free = 1,
+    /// Occupied, not moving.
+    Static = 2,
+    /// Occupied, moving.
+    Dynamic = 3,
+}
+
+impl CellState {
+    /// All states in channel order.
+    pub const ALL: [CellState; NUM_STATES] = [
+        CellState::Unknown,
+        CellState::Free,
+        CellState::Static,
+        CellState::Dynamic,
+    ];
+
+    /// Channel index of the state.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// State from a channel index (`None` if `i >= 4`).
+    pub fn from_index(i: usize) -> Option<Self> {
+        Self::ALL.get(i).copied()
+    }
+
+    /// Lower-case name (`unknown`, `free`, `static`, `dynamic`).
+    pub fn name(self) -> &'static str {
+        match self {
+            CellState::Unknown => "unknown",
+            CellState::Free => "free",
+            CellState::Static => "static",
+            CellState::Dynamic => "dynamic",
+        }
+    }
+}
+
+/// Square grid geometry: extent and resolution, in metres.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GridSpec {
+    /// Side length of the square grid (m). Paper: 100 m.
+    pub extent_m: f32,
+    /// Cell size (m). Paper: 0.2 m.
+    pub resolution_m: f32,
+}
+
+impl GridSpec {
+    /// Validated constructor: both positive and finite, extent a whole number of cells (±1e-3).
+    pub fn new(extent_m: f32, resolution_m: f32) -> Result<Self, GridError> {
+        let spec = GridSpec {
+            extent_m,
+            resolution_m,
+        };
+        spec.validate()?;
+        Ok(spec)
+    }
+
+    /// Checks the invariants of [`GridSpec::new`].
+    pub fn validate(&self) -> Result<(), GridError> {
+        if !(self.extent_m.is_finite() && self.extent_m > 0.0) {
+            return Err(GridError::InvalidExtent(self.extent_m));
+        }
+        if !(self.resolution_m.is_finite() && self.resolution_m > 0.0) {
+            return Err(GridError::InvalidResolution(self.resolution_m));
+        }
+        let cells = self.extent_m / self.resolution_m;
+        if (cells - cells.round()).abs() > 1e-3 || cells.round() < 1.0 {
+            return Err(GridError::NotWholeCells {
+                extent_m: self.extent_m,
+                resolution_m: self.resolution_m,
+            });
+        }
+        Ok(())
+    }
+
+    /// Cells per side.
+    pub fn side(&self) -> usize {
+        (self.extent_m / self.resolution_m).round() as usize
+    }
+
+    /// Total cells (`side²`).
+    pub fn cells(&self) -> usize {
+        self.side() * self.side()
+    }
+
+    /// Linear index of cell `(ix, iy)`.
+    #[inline]
+    pub fn index(&self, ix: usize, iy: usize) -> usize {
+        ix + self.side() * iy
+    }
+
+    /// Half extent (m).
+    pub fn half_extent_m(&self) -> f32 {
+        0.5 * self.extent_m
+    }
+
+    /// Ego-frame metric centre of cell `(ix, iy)` in the ego-rotated view (ego at grid centre).
+    #[inline]
+    pub fn ego_cell_center_m(&self, ix: usize, iy: usize) -> [f32; 2] {
+        let r = self.resolution_m;
+        let h = self.half_extent_m();
+        [(ix as f32 + 0.5) * r - h, (iy as f32 + 0.5) * r - h]
+    }
+
+    /// Cell of an ego-frame metric point in the ego-rotated view, `None` outside the grid.
+    #[inline]
+    pub fn ego_cell_of(&self, x_m: f32, y_m: f32) -> Option<(usize, usize)> {
+        let h = self.half_extent_m();
+        let fx = ((x_m + h) / self.resolution_m).floor();
+        let fy = ((y_m + h) / self.resolution_m).floor();
+        let n = self.side() as f32;
+        if fx >= 0.0 && fy >= 0.0 && fx < n && fy < n {
+            Some((fx as usize, fy as usize))
+        } else {
+            None
+        }
+    }
+
+    /// World-aligned origin cell that centres the grid on a world position (see module doc).
+    pub fn origin_cell_for(&self, x_world_m: f64, y_world_m: f64) -> [i64; 2] {
+        let r = f64::from(self.resolution_m);
+        let half = (self.side() / 2) as i64;
+        [
+            (x_world_m / r).floor() as i64 - half,
+            (y_world_m / r).floor() as i64 - half,
+        ]
+    }
+
+    /// World centre of cell `(ix, iy)` of a world-aligned grid with the given origin cell.
+    #[inline]
+    pub fn world_cell_center_m(&self, origin_cell: [i64; 2], ix: usize, iy: usize) -> [f64; 2] {
+        let r = f64::from(self.resolution_m);
+        [
+            (origin_cell[0] + ix as i64) as f64 * r + 0.5 * r,
+            (origin_cell[1] + iy as i64) as f64 * r + 0.5 * r,
+        ]
+    }
+
+    /// Cell of a world point in a world-aligned grid with the given origin cell, `None` outside.
+    #[inline]
+    pub fn world_cell_of(&self, origin_cell: [i64; 2], x_m: f64, y_m: f64) -> Option<(usize, usize)> {
+        let r = f64::from(self.resolution_m);
+        let gx = (x_m / r).floor() as i64 - origin_cell[0];
+        let gy = (y_m / r).floor() as i64 - origin_cell[1];
+        let n = self.side() as i64;
+        if gx >= 0 && gy >= 0 && gx < n && gy < n {
+            Some((gx as usize, gy as usize))
+        } else {
+            None
+        }
+    }
+}
+
+/// A planar ego pose in the world frame: position (m) and yaw (rad, counter-clockwise from world x).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct EgoPose2 {
+    /// World x of the ego origin (m).
+    pub x_m: f64,
+    /// World y of the ego origin (m).
+    pub y_m: f64,
+    /// Heading (rad).
+    pub yaw_rad: f64,
+}
+
+impl EgoPose2 {
+    /// World point of an ego-frame point.
+    #[inline]
+    pub fn world_from_ego(&self, x_ego_m: f64, y_ego_m: f64) -> [f64; 2] {
+        let (s, c) = self.yaw_rad.sin_cos();
+        [
+            self.x_m + c * x_ego_m - s * y_ego_m,
+            self.y_m + s * x_ego_m + c * y_ego_m,
+        ]
+    }
+
+    /// Ego-frame point of a world point.
+    #[inline]
+    pub fn ego_from_world(&self, x_world_m: f64, y_world_m: f64) -> [f64; 2] {
+        let (s, c) = self.yaw_rad.sin_cos();
+        let dx = x_world_m - self.x_m;
+        let dy = y_world_m - self.y_m;
+        [c * dx + s * dy, -s * dx + c * dy]
+    }
+}
+
+/// Which frame a [`DogMap`]'s cells are laid out in (see module doc).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum GridFrame {
+    /// World-aligned, ego-centred filter grid with its integer origin cell.
+    World {
+        /// World cell index of grid cell (0, 0).
+        origin_cell: [i64; 2],
+    },
+    /// Ego-rotated view centred on this ego pose.
+    Ego {
+        /// The ego pose the view is centred on and rotated with.
+        pose: EgoPose2,
+    },
+}
+
+/// A Dynamic Occupancy Grid Map: four probability planes (structure of arrays, channel-major)
+/// plus per-cell velocity moments from the particles.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DogMap {
+    /// Geometry.
+    pub spec: GridSpec,
+    /// Frame the cells are laid out in.
+    pub frame: GridFrame,
+    /// Timestamp of the cycle that produced the map (µs).
+    pub timestamp_us: i64,
+    /// `4 × side × side` probabilities, channel-major (`[state][iy][ix]`), each cell sums to 1.
+    pub planes: Vec<f32>,
+    /// Per-cell mean velocity over ground (m/s), x then y planes (`2 × side × side`), in the map's frame.
+    pub vel_mean_mps: Vec<f32>,
+    /// Per-cell velocity covariance (m²/s²): xx, yy, xy planes (`3 × side × side`).
+    pub vel_cov: Vec<f32>,
+}
+
+impl DogMap {
+    /// A map with every cell set to `prior` and zero velocity.
+    pub fn filled(spec: GridSpec, frame: GridFrame, prior: [f32; NUM_STATES]) -> Self {
+        let n = spec.cells();
+        let mut planes = vec![0.0; NUM_STATES * n];
+        for (s, p) in prior.iter().enumerate() {
+            planes[s * n..(s + 1) * n].fill(*p);
+        }
+        DogMap {
+            spec,
+            frame,
+            timestamp_us: 0,
+            planes,
+            vel_mean_mps: vec![0.0; 2 * n],
+            vel_cov: vec![0.0; 3 * n],
+        }
+    }
+
+    /// Probability plane of one state.
+    pub fn plane(&self, s: CellState) -> &[f32] {
+        let n = self.spec.cells();
+        &self.planes[s.index() * n..(s.index() + 1) * n]
+    }
+
+    /// Mutable probability plane of one state.
+    pub fn plane_mut(&mut self, s: CellState) -> &mut [f32] {
+        let n = self.spec.cells();
+        &mut self.planes[s.index() * n..(s.index() + 1) * n]
+    }
+
+    /// The 4-vector of cell `c`.
+    #[inline]
+    pub fn probs(&self, c: usize) -> [f32; NUM_STATES] {
+        let n = self.spec.cells();
+        [
+            self.planes[c],
+            self.planes[n + c],
+            self.planes[2 * n + c],
+            self.planes[3 * n + c],
+        ]
+    }
+
+    /// Sets the 4-vector of cell `c`.
+    #[inline]
+    pub fn set_probs(&mut self, c: usize, p: [f32; NUM_STATES]) {
+        let n = self.spec.cells();
+        for (s, v) in p.iter().enumerate() {
+            self.planes[s * n + c] = *v;
+        }
+    }
+
+    /// Hard label of cell `c` (argmax; ties resolve to the lower channel).
+    #[inline]
+    pub fn state(&self, c: usize) -> CellState {
+        argmax_state(self.probs(c))
+    }
+
+    /// Hard labels of every cell (argmax), as channel indices `0..4`.
+    pub fn argmax_states(&self) -> Vec<u8> {
+        (0..self.spec.cells()).map(|c| self.state(c) as u8).collect()
+    }
+}
+
+/// Argmax of a 4-vector; ties resolve to the lower channel index.
+#[inline]
+pub fn argmax_state(p: [f32; NUM_STATES]) -> CellState {
+    let mut best = 0;
+    for s in 1..NUM_STATES {
+        if p[s] > p[best] {
+            best = s;
+        }
+    }
+    CellState::ALL[best]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_grid_is_500_cells() -> Result<(), GridError> {
+        let g = GridSpec::new(100.0, 0.2)?;
+        assert_eq!(g.side(), 500);
+        assert_eq!(g.cells(), 250_000);
+        Ok(())
+    }
+
+    #[test]
+    fn rejects_fractional_and_bad_grids() {
+        assert!(GridSpec::new(10.0, 0.3).is_err());
+        assert!(GridSpec::new(-1.0, 0.2).is_err());
+        assert!(GridSpec::new(10.0, f32::NAN).is_err());
+    }
+
+    #[test]
+    fn ego_cell_roundtrip() -> Result<(), GridError> {
+        let g = GridSpec::new(10.0, 0.5)?;
+        for (ix, iy) in [(0, 0), (3, 7), (19, 19)] {
+            let [x, y] = g.ego_cell_center_m(ix, iy);
+            assert_eq!(g.ego_cell_of(x, y), Some((ix, iy)));
+        }
+        assert_eq!(g.ego_cell_of(5.01, 0.0), None);
+        Ok(())
+    }
+
+    #[test]
+    fn world_cell_roundtrip_negative_coordinates() -> Result<(), GridError> {
+        let g = GridSpec::new(10.0, 0.5)?;
+        let o = g.origin_cell_for(-123.3, 456.7);
+        let c = g.world_cell_of(o, -123.3, 456.7);
+        assert_eq!(c, Some((10, 10)));
+        let [x, y] = g.world_cell_center_m(o, 10, 10);
+        assert!((x - (-123.25)).abs() < 1e-9 && (y - 456.75).abs() < 1e-9);
+        Ok(())
+    }
+
+    #[test]
+    fn ego_pose_roundtrip() {
+        let p = EgoPose2 {
+            x_m: 10.0,
+            y_m: -4.0,
+            yaw_rad: 0.7,
+        };
+        let w = p.world_from_ego(3.0, 1.5);
+        let e = p.ego_from_world(w[0], w[1]);
+        assert!((e[0] - 3.0).abs() < 1e-12 && (e[1] - 1.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn argmax_ties_go_low() {
+        assert_eq!(argmax_state([0.25; 4]), CellState::Unknown);
+        assert_eq!(argmax_state([0.1, 0.2, 0.35, 0.35]), CellState::Static);
+    }
+}

@@ -1,0 +1,22 @@
+//! # dogm-core
+//!
+//! The conventional half of the hybrid radar DOGM (Ronecker et al. 2024) and everything it needs
+//! to read a scene:
+//! - [`dataset`]: the nuScenes on-disk format (JSON tables, radar `.pcd`), scene iteration,
+//!   annotation boxes, and [`input::CycleInput`]s for the filter;
+//! - [`synth`]: a synthetic dataset written in exactly that format (the embedded default);
+//! - [`filter`]: the radar-centric DOGM (ISM → 4-state Bayes update → particle filter →
+//!   HDBSCAN objects) and the heuristic fusion with a [`corrector::Corrector`];
+//! - [`grid`]: the one owner of grid geometry ([`grid::GridSpec`]) and the [`grid::DogMap`].
+
+pub mod config;
+pub mod corrector;
+pub mod dataset;
+pub mod error;
+pub mod filter;
+pub mod grid;
+pub mod input;
+pub mod io;
+pub mod synth;
+
+pub use error::Error;

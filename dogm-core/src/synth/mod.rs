@@ -1,0 +1,1 @@
+//! Synthetic nuScenes-format dataset generator.
