@@ -72,6 +72,16 @@ pub struct GridSpec {
     pub resolution_m: f32,
 }
 
+impl Default for GridSpec {
+    /// The paper's grid: 100 m × 100 m at 0.2 m (500 × 500 cells).
+    fn default() -> Self {
+        GridSpec {
+            extent_m: 100.0,
+            resolution_m: 0.2,
+        }
+    }
+}
+
 impl GridSpec {
     /// Validated constructor: both positive and finite, extent a whole number of cells (±1e-3).
     pub fn new(extent_m: f32, resolution_m: f32) -> Result<Self, GridError> {
