@@ -72,13 +72,16 @@ impl ConfigFile {
     pub fn section<T: DeserializeOwned + Default>(&self, name: &str) -> Result<T, ConfigError> {
         match self.table.get(name) {
             None => Ok(T::default()),
-            Some(value) => value.clone().try_into().map_err(|e: toml::de::Error| {
-                ConfigError::Section {
-                    path: self.path.clone(),
-                    section: name.to_owned(),
-                    message: e.to_string(),
-                }
-            }),
+            Some(value) => {
+                value
+                    .clone()
+                    .try_into()
+                    .map_err(|e: toml::de::Error| ConfigError::Section {
+                        path: self.path.clone(),
+                        section: name.to_owned(),
+                        message: e.to_string(),
+                    })
+            }
         }
     }
 
@@ -106,7 +109,9 @@ mod tests {
     #[test]
     fn unknown_section_is_named() {
         let err = ConfigFile::parse("[bogus]\na = 1\n", Path::new("x.toml"));
-        assert!(matches!(err, Err(ConfigError::UnknownSection { ref section, .. }) if section == "bogus"));
+        assert!(
+            matches!(err, Err(ConfigError::UnknownSection { ref section, .. }) if section == "bogus")
+        );
     }
 
     #[test]
@@ -114,7 +119,10 @@ mod tests {
         let f = ConfigFile::parse("[net]\nb = 1\n", Path::new("x.toml"))?;
         let err = f.section::<Demo>("net");
         let msg = format!("{}", err.err().map(|e| e.to_string()).unwrap_or_default());
-        assert!(msg.contains("unknown field `b`") && msg.contains("x.toml") && msg.contains("[net]"), "{msg}");
+        assert!(
+            msg.contains("unknown field `b`") && msg.contains("x.toml") && msg.contains("[net]"),
+            "{msg}"
+        );
         Ok(())
     }
 

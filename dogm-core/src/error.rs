@@ -72,7 +72,9 @@ pub enum ConfigError {
         message: String,
     },
     /// A top-level section no crate owns.
-    #[error("config {path}: unknown section [{section}] (known: grid, dataset, dogm, synth, labeler, net, train, eval)")]
+    #[error(
+        "config {path}: unknown section [{section}] (known: grid, dataset, dogm, synth, labeler, net, train, eval)"
+    )]
     UnknownSection {
         /// The file.
         path: PathBuf,

@@ -176,7 +176,12 @@ impl GridSpec {
 
     /// Cell of a world point in a world-aligned grid with the given origin cell, `None` outside.
     #[inline]
-    pub fn world_cell_of(&self, origin_cell: [i64; 2], x_m: f64, y_m: f64) -> Option<(usize, usize)> {
+    pub fn world_cell_of(
+        &self,
+        origin_cell: [i64; 2],
+        x_m: f64,
+        y_m: f64,
+    ) -> Option<(usize, usize)> {
         let r = f64::from(self.resolution_m);
         let gx = (x_m / r).floor() as i64 - origin_cell[0];
         let gy = (y_m / r).floor() as i64 - origin_cell[1];
@@ -313,7 +318,9 @@ impl DogMap {
 
     /// Hard labels of every cell (argmax), as channel indices `0..4`.
     pub fn argmax_states(&self) -> Vec<u8> {
-        (0..self.spec.cells()).map(|c| self.state(c) as u8).collect()
+        (0..self.spec.cells())
+            .map(|c| self.state(c) as u8)
+            .collect()
     }
 }
 
