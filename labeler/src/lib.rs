@@ -1,1 +1,22 @@
-//! labeler
+//! # labeler
+//!
+//! Ground-truth DOGMaps from projected boxes (paper §III-B.2): a conventional DOGMap's hard
+//! labels are corrected with annotation boxes — only observed cells change; inside a box, cells
+//! become static (object slower than 0.5 m/s) or dynamic; free space inside a box becomes occupied.
+//!
+//! - [`boxes`]: [`LabelBox`], the dataset-independent oriented footprint, its frames and the
+//!   cell-in-box rasterisation on cell centres;
+//! - [`label`]: the rules ([`Labeler`]), hard labels and one-hot maps;
+//! - [`config`]: the `[labeler]` config section ([`LabelerConfig`]);
+//!
+//! Depends on dogm-core only (grid geometry comes from [`dogm_core::grid::GridSpec`]).
+
+pub mod boxes;
+pub mod config;
+pub mod error;
+pub mod label;
+
+pub use boxes::{LabelBox, cell_center_m, cells_in_box};
+pub use config::{LabelerConfig, NanVelocity, OutsideDynamic};
+pub use error::LabelError;
+pub use label::{GtLabels, LabelStats, Labeler, one_hot_map};
