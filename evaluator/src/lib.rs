@@ -1,1 +1,30 @@
-//! evaluator
+//! # evaluator
+//!
+//! The paper's measurements, once for every method (DESIGN.md: "metrics live once in
+//! evaluator"):
+//! - [`grid_metrics`]: Table II — IoU, recall, precision per state over observed cells, pooled
+//!   in a [`ConfusionMatrix`];
+//! - [`ap`]: the nuScenes devkit's detection AP (`accumulate` / `calc_ap`), reproduced exactly;
+//! - [`detection`]: Tables III and IV — per-class dynamic-object AP, recall, precision, mAP, the
+//!   class-agnostic "all dynamic" row, car AP / AP4.0 at any speed;
+//! - [`pipeline`]: `evaluate(setup, scenes, run)` — GT from the baseline map via the labeler, both
+//!   methods scored against it;
+//! - [`results`]: Markdown tables in the paper's layout with the paper's numbers as reference rows,
+//!   `results.json`, and the nuScenes submission `detections.json`;
+//! - [`config`]: the `[eval]` section ([`EvalConfig`]).
+
+pub mod ap;
+pub mod config;
+pub mod detection;
+pub mod error;
+pub mod grid_metrics;
+pub mod pipeline;
+pub mod reference;
+pub mod results;
+
+pub use config::{ClassDef, EvalConfig, PredictionClasses};
+pub use detection::{DetectionResults, GtObject, PredObject, SampleDetections, detection_metrics};
+pub use error::{EvalError, RunError};
+pub use grid_metrics::{ConfusionMatrix, GridMetrics};
+pub use pipeline::{EvalSetup, KeyframeGt, KeyframeRun, Method, SceneGt, evaluate, label_keyframe};
+pub use results::{MethodResults, Results, markdown, submission_json, write_outputs};
