@@ -251,9 +251,11 @@ mod tests {
         let g = recall_grid();
         assert_eq!(g[0], 0.0);
         assert_eq!(g[100], 1.0);
-        // 0.07 as linspace builds it is 7 * 0.01, which is not the literal 0.07.
-        assert_eq!(g[7], 7.0 * 0.01);
-        assert_ne!(7.0 * 0.01, 0.07);
+        // 0.35 as linspace builds it is 35 * 0.01 = 0.35000000000000003, not 35/100 (numpy
+        // 1.26: `np.linspace(0, 1, 101)[35]`). A recall of exactly 7/20 therefore lies below it.
+        assert_eq!(g[35], 35.0 * 0.01);
+        assert_ne!(g[35], 35.0 / 100.0);
+        assert_eq!(g[35], 0.35000000000000003);
     }
 
     #[test]

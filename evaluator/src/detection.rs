@@ -229,12 +229,11 @@ fn points_for_row(
             if !in_grid(spec, &s.ego, p.center_m) {
                 continue;
             }
-            if cfg.prediction_classes == PredictionClasses::Labelled {
-                if let (Some(want), Some(have)) = (row.pred_class, p.class.as_deref()) {
-                    if want != have {
-                        continue;
-                    }
-                }
+            if cfg.prediction_classes == PredictionClasses::Labelled
+                && let (Some(want), Some(have)) = (row.pred_class, p.class.as_deref())
+                && want != have
+            {
+                continue;
             }
             if row.rack_preds && in_rack(p.center_m) {
                 continue;

@@ -1,0 +1,298 @@
+//! `evaluate` end to end on a hand-made scene: Tables II–IV numbers derived by hand, the
+//! filters (grid square, speed, NaN policy, zero points, bike racks), the output files, and the
+//! typed errors for inconsistent runs.
+
+use dogm_core::grid::{EgoPose2, GridFrame, GridSpec};
+use evaluator::{
+    EvalConfig, EvalError, EvalSetup, GtObject, KeyframeGt, KeyframeRun, Method, PredObject,
+    RunError, SceneGt, evaluate, label_keyframe, write_outputs,
+};
+use labeler::{LabelBox, Labeler, LabelerConfig};
+
+type R = Result<(), Box<dyn std::error::Error>>;
+
+fn obj(cat: &str, x: f64, y: f64, speed: f32, num_pts: Option<u32>) -> GtObject {
+    GtObject {
+        footprint: LabelBox {
+            center_m: [x, y],
+            yaw_rad: 0.0,
+            length_m: 2.0,
+            width_m: 1.0,
+            speed_mps: speed,
+            category: cat.to_owned(),
+        },
+        num_pts,
+    }
+}
+
+fn pred(x: f64, y: f64, score: f64) -> PredObject {
+    PredObject {
+        center_m: [x, y],
+        velocity_mps: [1.0, 0.0],
+        score,
+        class: None,
+    }
+}
+
+fn spec() -> GridSpec {
+    GridSpec {
+        extent_m: 8.0,
+        resolution_m: 1.0,
+    }
+}
+
+fn frame() -> GridFrame {
+    // World-aligned grid centred on the ego at the origin: origin cell (−4, −4), centres at
+    // (ix − 3.5, iy − 3.5) m.
+    GridFrame::World {
+        origin_cell: spec().origin_cell_for(0.0, 0.0),
+    }
+}
+
+/// The keyframe's annotations (world frame, ego at the origin, grid square |x|, |y| < 4 m).
+fn objects() -> Vec<GtObject> {
+    let mut rack = obj("static_object.bicycle_rack", 3.0, 3.0, f32::NAN, Some(5));
+    rack.footprint.width_m = 2.0;
+    vec![
+        obj("vehicle.car", 1.0, 1.0, 3.0, Some(10)), // moving car
+        obj("vehicle.car", -2.0, -2.0, 0.0, Some(10)), // parked car: Table IV only
+        obj("human.pedestrian.adult", 2.0, -2.0, 1.2, Some(3)), // walking adult
+        obj("vehicle.truck", -2.0, 2.0, f32::NAN, Some(10)), // NaN velocity → static
+        obj("vehicle.car", 30.0, 0.0, 5.0, Some(10)), // outside the grid square
+        obj("vehicle.car", -3.0, 3.0, 5.0, Some(0)), // no points: dropped
+        obj("vehicle.bicycle", 3.0, 3.0, 2.0, Some(4)), // inside the rack: dropped
+        obj("vehicle.bicycle", -3.0, 0.0, 2.0, Some(4)), // moving bicycle
+        rack,
+        obj("movable_object.barrier", 0.0, -3.5, 0.0, Some(4)), // not evaluated
+    ]
+}
+
+fn scene() -> SceneGt {
+    SceneGt {
+        name: "scene-test".into(),
+        keyframes: vec![KeyframeGt {
+            sample_token: "tok0".into(),
+            timestamp_us: 0,
+            ego: EgoPose2::default(),
+            objects: objects(),
+        }],
+    }
+}
+
+fn setup() -> EvalSetup {
+    EvalSetup {
+        grid: spec(),
+        eval: EvalConfig::default(),
+        labeler: LabelerConfig::default(),
+        config_text: "# test\n".into(),
+        dataset: "hand-made".into(),
+    }
+}
+
+/// Baseline map: all free except an unknown top row; no dynamic cell anywhere.
+fn baseline_labels() -> Vec<u8> {
+    let mut l = vec![1u8; 64];
+    l[56..].fill(0);
+    l
+}
+
+fn baseline_run() -> KeyframeRun {
+    KeyframeRun {
+        sample_token: "tok0".into(),
+        spec: spec(),
+        frame: frame(),
+        labels: baseline_labels(),
+        // p1 is 0.2 m from the moving car; p2 0.6 m from the adult; p3 outside the grid.
+        objects: vec![
+            pred(1.2, 1.0, 0.9),
+            pred(2.0, -2.6, 0.5),
+            pred(5.0, 5.0, 0.99),
+        ],
+    }
+}
+
+fn close(a: f64, b: f64) -> bool {
+    (a - b).abs() < 1e-9
+}
+
+#[test]
+fn tables_match_the_hand_derivation() -> R {
+    // The hybrid returns exactly the ground truth labels: Table II is perfect for it.
+    let gt = label_keyframe(
+        &Labeler::new(LabelerConfig::default())?,
+        &baseline_run(),
+        &objects(),
+    )?;
+    let res = evaluate(&setup(), &[scene()], true, |_, m| -> Result<_, RunError> {
+        let mut r = baseline_run();
+        if m == Method::Hybrid {
+            r.labels = gt.labels.clone();
+        }
+        Ok(vec![r])
+    })?;
+    assert_eq!(res.keyframes, 1);
+    assert_eq!(res.methods.len(), 2);
+    let (base, hyb) = (&res.methods[0], &res.methods[1]);
+    assert_eq!(
+        (base.method.as_str(), hyb.method.as_str()),
+        ("baseline", "hybrid")
+    );
+
+    // Table II. Observed = 56 cells. The GT turns box cells into static/dynamic: the baseline
+    // (all free) has free recall 1, no static/dynamic TP.
+    assert_eq!(base.grid.observed_cells, 56);
+    assert_eq!(base.grid.recall.free, Some(1.0));
+    assert_eq!(base.grid.recall.dynamic, Some(0.0));
+    assert_eq!(base.grid.precision.dynamic, None); // no predicted dynamic cell
+    for v in [hyb.grid.iou, hyb.grid.recall, hyb.grid.precision] {
+        assert_eq!(v.columns(), [Some(1.0); 4]);
+    }
+
+    // Table III (exact values derived in the comments; 80.5/81 and 0.2 are the devkit examples).
+    let d = &base.detection;
+    let ap = |n: &str| {
+        d.classes
+            .iter()
+            .find(|c| c.name == n)
+            .map(|c| c.ap)
+            .unwrap_or(f64::NAN)
+    };
+    // car: GT = the moving car only. p1 TP, p2 FP at every threshold → 80.5/81 each.
+    assert!(close(ap("car"), 80.5 / 81.0));
+    // adult: 0.5 m: no TP → 0; 1 m, 2 m: p1 FP (3.1 m), p2 TP → 0.2; 4 m: p1 TP, p2 FP → 80.5/81.
+    let adult = (0.0 + 0.2 + 0.2 + 80.5 / 81.0) / 4.0;
+    assert!(close(ap("adult"), adult));
+    // truck has NaN velocity (static by default): no GT; bicycle: one GT far from every
+    // prediction; motorcycle: none.
+    assert_eq!(
+        (ap("truck"), ap("bicycle"), ap("motorcycle")),
+        (0.0, 0.0, 0.0)
+    );
+    let truck = &d.classes[1];
+    assert_eq!((truck.n_gt, truck.recall), (0, None));
+    let bicycle = &d.classes[2];
+    assert_eq!(bicycle.n_gt, 1, "the bicycle inside the rack is dropped");
+    assert!(close(d.map, (80.5 / 81.0 + adult) / 5.0));
+    // Every prediction inside the grid is a candidate for every class: 2 (p3 is outside).
+    assert!(d.classes.iter().all(|c| c.n_pred == 2));
+    // R/P at 2 m over all predictions: car 1/1 and 1/2; adult 1/1 and 1/2; bicycle 0/1 and 0/2.
+    let car = &d.classes[0];
+    assert_eq!(
+        (car.recall, car.precision, car.tp),
+        (Some(1.0), Some(0.5), 1)
+    );
+    assert_eq!(bicycle.recall, Some(0.0));
+    assert!(close(
+        d.mean_recall.unwrap_or(f64::NAN),
+        (1.0 + 0.0 + 1.0) / 3.0
+    ));
+    // all dynamic: GT car, adult, bicycle (npos 3). 0.5 m: p1 TP, p2 FP → precision 1 up to
+    // recall 1/3 → 23 samples of 1 → 23/90; ≥ 1 m: both TP → recall 2/3 → 56 samples → 56/90.
+    assert!(close(d.all_dynamic.ap, (23.0 + 3.0 * 56.0) / 90.0 / 4.0));
+    assert_eq!(d.all_dynamic.n_gt, 3);
+    // Table IV: cars at any speed (moving + parked). p1 TP; p2 is 4.04 m from the parked car → FP
+    // at every threshold: (rec, prec) = (1/2, 1), (1/2, 1/2) → 39 ones + 0.5 at recall 0.5 →
+    // (39·0.9 + 0.4)/90/0.9 = 35.5/81.
+    assert!(close(d.table4.ap, 35.5 / 81.0));
+    assert!(close(d.table4_ap4, 35.5 / 81.0));
+    assert_eq!(d.table4.n_gt, 2);
+    Ok(())
+}
+
+#[test]
+fn nan_velocity_policy_moves_the_truck_into_table_three() -> R {
+    let mut s = setup();
+    s.eval.nan_velocity = labeler::NanVelocity::Dynamic;
+    let res = evaluate(&s, &[scene()], false, |_, _| -> Result<_, RunError> {
+        Ok(vec![baseline_run()])
+    })?;
+    assert_eq!(res.methods[0].detection.classes[1].n_gt, 1);
+    assert!(
+        res.notes
+            .iter()
+            .any(|n| n.contains("NaN GT velocity → Dynamic"))
+    );
+    Ok(())
+}
+
+#[test]
+fn writes_tables_results_and_submission() -> R {
+    let res = evaluate(&setup(), &[scene()], false, |_, _| -> Result<_, RunError> {
+        Ok(vec![baseline_run()])
+    })?;
+    let dir = tempfile::tempdir()?;
+    let files = write_outputs(&res, dir.path())?;
+    assert_eq!(files.len(), 3);
+    let md = std::fs::read_to_string(dir.path().join("results.md"))?;
+    for needle in [
+        "Table II",
+        "Table III",
+        "Table IV",
+        "paper: Radar-Centric [5]",
+        "paper: KPPillarsBEV [34]",
+        "**this run: baseline**",
+        "all dynamic",
+        "every prediction is a candidate for every class",
+        "observed cells only",
+    ] {
+        assert!(md.contains(needle), "results.md lacks {needle:?}\n{md}");
+    }
+    let js: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("results.json"))?)?;
+    assert_eq!(js["eval_config"]["nan_velocity"], "static");
+    assert_eq!(js["labeler_config"]["nan_velocity"], "static");
+    assert!(js["methods"][0]["detection"]["map"].is_number());
+    let sub: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(
+        dir.path().join("detections.json"),
+    )?)?;
+    assert_eq!(sub["meta"]["use_radar"], true);
+    let boxes = sub["results"]["tok0"]
+        .as_array()
+        .ok_or("no results for tok0")?;
+    // 3 predictions × 5 devkit names (car, truck, bicycle, motorcycle, pedestrian).
+    assert_eq!(boxes.len(), 15);
+    let b = &boxes[0];
+    assert_eq!(b["sample_token"], "tok0");
+    assert_eq!(b["translation"].as_array().map(Vec::len), Some(3));
+    assert_eq!(b["detection_score"], 0.99);
+    Ok(())
+}
+
+#[test]
+fn inconsistent_runs_are_typed_errors() {
+    let s = setup();
+    let missing = evaluate(&s, &[scene()], false, |_, _| -> Result<_, RunError> {
+        Ok(vec![])
+    });
+    assert!(matches!(missing, Err(EvalError::MissingKeyframe { .. })));
+    let failing = evaluate(
+        &s,
+        &[scene()],
+        false,
+        |_, _| -> Result<Vec<KeyframeRun>, RunError> { Err("checkpoint exploded".into()) },
+    );
+    match failing {
+        Err(e @ EvalError::Run { .. }) => assert!(e.to_string().contains("checkpoint exploded")),
+        other => panic!("expected Run error, got {other:?}"),
+    }
+    let moved = evaluate(&s, &[scene()], true, |_, m| -> Result<_, RunError> {
+        let mut r = baseline_run();
+        if m == Method::Hybrid {
+            r.frame = GridFrame::World {
+                origin_cell: [0, 0],
+            };
+        }
+        Ok(vec![r])
+    });
+    assert!(matches!(moved, Err(EvalError::FrameMismatch { .. })));
+    let nan_score = evaluate(&s, &[scene()], false, |_, _| -> Result<_, RunError> {
+        let mut r = baseline_run();
+        r.objects[0].score = f64::NAN;
+        Ok(vec![r])
+    });
+    assert!(matches!(nan_score, Err(EvalError::BadScore { .. })));
+    assert!(matches!(
+        evaluate(&s, &[], false, |_, _| -> Result<_, RunError> { Ok(vec![]) }),
+        Err(EvalError::Empty(_))
+    ));
+}
