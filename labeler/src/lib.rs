@@ -8,6 +8,7 @@
 //!   cell-in-box rasterisation on cell centres;
 //! - [`label`]: the rules ([`Labeler`]), hard labels and one-hot maps;
 //! - [`config`]: the `[labeler]` config section ([`LabelerConfig`]);
+//! - [`output`]: `.npy` files and Fig.-2-style PNGs (DOGMap | GT side by side).
 //!
 //! Depends on dogm-core only (grid geometry comes from [`dogm_core::grid::GridSpec`]).
 
@@ -15,6 +16,7 @@ pub mod boxes;
 pub mod config;
 pub mod error;
 pub mod label;
+pub mod output;
 
 pub use boxes::{LabelBox, cell_center_m, cells_in_box};
 pub use config::{LabelerConfig, NanVelocity, OutsideDynamic};
