@@ -72,7 +72,9 @@ pub enum ConfigError {
         message: String,
     },
     /// A top-level section no crate owns.
-    #[error("config {path}: unknown section [{section}] (known: grid, dataset, dogm, synth, labeler, net, train, eval)")]
+    #[error(
+        "config {path}: unknown section [{section}] (known: grid, dataset, dogm, synth, labeler, net, train, eval)"
+    )]
     UnknownSection {
         /// The file.
         path: PathBuf,
@@ -111,6 +113,163 @@ pub enum DatasetError {
         #[source]
         source: std::io::Error,
     },
+    /// A table file `<dataroot>/<version>/<table>.json` does not exist.
+    #[error("table {table}: file {path} not found")]
+    MissingTable {
+        /// Table name.
+        table: &'static str,
+        /// The expected file.
+        path: PathBuf,
+    },
+    /// A table file is not valid JSON.
+    #[error("table {table}: {path}:{line}:{column}: invalid JSON: {message}")]
+    InvalidJson {
+        /// Table name.
+        table: &'static str,
+        /// The file.
+        path: PathBuf,
+        /// 1-based line.
+        line: usize,
+        /// 1-based column.
+        column: usize,
+        /// The parser's message.
+        message: String,
+    },
+    /// Valid JSON, but a record does not match the table's schema.
+    #[error("table {table}: {path}: record #{index} (token {token:?}), field `{field}`: {message}")]
+    MalformedRecord {
+        /// Table name.
+        table: &'static str,
+        /// The file.
+        path: PathBuf,
+        /// 0-based position of the record in the array.
+        index: usize,
+        /// The record's token (`<none>` if it has none).
+        token: String,
+        /// Field path, e.g. `rotation[2]` (`.` for the record itself).
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// Two records of a table share a token.
+    #[error("table {table}: duplicate token {token:?}")]
+    DuplicateToken {
+        /// Table name.
+        table: &'static str,
+        /// The duplicated token.
+        token: String,
+    },
+    /// A foreign key names no record of its target table.
+    #[error(
+        "table {table}, record {token:?}, field `{field}`: token {target:?} not found in table {target_table}"
+    )]
+    DanglingToken {
+        /// Table holding the foreign key.
+        table: &'static str,
+        /// Token of the record holding it.
+        token: String,
+        /// The field.
+        field: &'static str,
+        /// Table it should point into.
+        target_table: &'static str,
+        /// The missing token.
+        target: String,
+    },
+    /// A quaternion that is not finite or has zero norm.
+    #[error(
+        "table {table}, record {token:?}, field `{field}`: invalid quaternion {value:?} (must be finite with non-zero norm, [w, x, y, z])"
+    )]
+    InvalidQuaternion {
+        /// Table name.
+        table: &'static str,
+        /// Record token.
+        token: String,
+        /// The field.
+        field: &'static str,
+        /// The stored value.
+        value: [f64; 4],
+    },
+    /// A vector (translation, size) with a non-finite component.
+    #[error("table {table}, record {token:?}, field `{field}`: non-finite value {value:?}")]
+    NonFinite {
+        /// Table name.
+        table: &'static str,
+        /// Record token.
+        token: String,
+        /// The field.
+        field: &'static str,
+        /// The stored value.
+        value: [f64; 3],
+    },
+    /// Records that are individually valid but inconsistent (a broken prev/next chain …).
+    #[error("table {table}, record {token:?}: {message}")]
+    Inconsistent {
+        /// Table name.
+        table: &'static str,
+        /// Record token.
+        token: String,
+        /// What is inconsistent.
+        message: String,
+    },
+    /// A token asked for by the caller does not exist.
+    #[error("table {table}: no record with token {token:?}")]
+    UnknownToken {
+        /// Table name.
+        table: &'static str,
+        /// The token.
+        token: String,
+    },
+    /// A scene name asked for by the caller does not exist.
+    #[error("version {version}: no scene named {name:?}")]
+    UnknownScene {
+        /// Dataset version.
+        version: String,
+        /// The name.
+        name: String,
+    },
+    /// An unknown split name.
+    #[error("version {version}: unknown split {split:?} (known: {known})")]
+    UnknownSplit {
+        /// Dataset version.
+        version: String,
+        /// The name.
+        split: String,
+        /// The split names valid for this version.
+        known: String,
+    },
+    /// A split has no scene in the loaded version.
+    #[error("version {version}: split {split:?} has no scene in this version")]
+    EmptySplit {
+        /// Dataset version.
+        version: String,
+        /// The name.
+        split: String,
+    },
+    /// A scene name in a synthetic version that does not follow `synth-NNNN`.
+    #[error("version {version}: scene name {name:?} is not of the form synth-NNNN")]
+    BadSyntheticSceneName {
+        /// Dataset version.
+        version: String,
+        /// The name.
+        name: String,
+    },
+    /// A scene lacks a sensor channel the caller needs.
+    #[error("scene {scene:?}: no sample_data for channel {channel}")]
+    MissingChannel {
+        /// Scene name.
+        scene: String,
+        /// The channel.
+        channel: String,
+    },
+    /// A radar `.pcd` of a sample_data record could not be read.
+    #[error("sample_data {sample_data_token:?}: {source}")]
+    Pcd {
+        /// The sample_data token.
+        sample_data_token: String,
+        /// Cause (names the file).
+        #[source]
+        source: PcdError,
+    },
 }
 
 /// Radar `.pcd` problems. (Owned by the dataset module.)
@@ -124,6 +283,42 @@ pub enum PcdError {
         /// Cause.
         #[source]
         source: std::io::Error,
+    },
+    /// The header ends (no newline) before header line `line`.
+    #[error("{path}: header truncated at line {line}: expected {expected:?}")]
+    HeaderTruncated {
+        /// The file.
+        path: PathBuf,
+        /// 1-based header line that is missing.
+        line: usize,
+        /// What that line should be.
+        expected: String,
+    },
+    /// A header line differs from the nuScenes radar layout.
+    #[error("{path}: header line {line}: expected {expected:?}, found {found:?}")]
+    HeaderLine {
+        /// The file.
+        path: PathBuf,
+        /// 1-based header line.
+        line: usize,
+        /// What it should be.
+        expected: String,
+        /// What it is (at most 120 characters).
+        found: String,
+    },
+    /// Fewer bytes after the header than `WIDTH` records need.
+    #[error(
+        "{path}: WIDTH {width} needs {needed_bytes} bytes of point data, file has {available_bytes}"
+    )]
+    Truncated {
+        /// The file.
+        path: PathBuf,
+        /// The header's WIDTH.
+        width: usize,
+        /// WIDTH × 43.
+        needed_bytes: usize,
+        /// Bytes after the header.
+        available_bytes: usize,
     },
 }
 
