@@ -35,6 +35,7 @@ def main() -> None:
                 sys.exit(f"unexpected scene name {scene!r} in split {name}")
             nums.append(int(m.group(1)))
         out.append(f"/// `{name}` ({len(nums)} scenes).")
+        out.append("#[rustfmt::skip]")
         out.append(f"pub(super) const {name.upper()}: [u16; {len(nums)}] = [")
         for i in range(0, len(nums), 16):
             out.append("    " + ", ".join(str(n) for n in nums[i:i + 16]) + ",")

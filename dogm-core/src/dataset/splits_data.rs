@@ -5,6 +5,7 @@
 //! devkit's order.
 
 /// `train` (700 scenes).
+#[rustfmt::skip]
 pub(super) const TRAIN: [u16; 700] = [
     1, 2, 4, 5, 6, 7, 8, 9, 10, 11, 19, 20, 21, 22, 23, 24,
     25, 26, 27, 28, 29, 30, 31, 32, 33, 34, 41, 42, 43, 44, 45, 46,
@@ -53,6 +54,7 @@ pub(super) const TRAIN: [u16; 700] = [
 ];
 
 /// `val` (150 scenes).
+#[rustfmt::skip]
 pub(super) const VAL: [u16; 150] = [
     3, 12, 13, 14, 15, 16, 17, 18, 35, 36, 38, 39, 92, 93, 94, 95,
     96, 97, 98, 99, 100, 101, 102, 103, 104, 105, 106, 107, 108, 109, 110, 221,
@@ -67,6 +69,7 @@ pub(super) const VAL: [u16; 150] = [
 ];
 
 /// `test` (150 scenes).
+#[rustfmt::skip]
 pub(super) const TEST: [u16; 150] = [
     77, 78, 79, 80, 81, 82, 83, 84, 85, 86, 87, 88, 89, 90, 91, 111,
     112, 113, 114, 115, 116, 117, 118, 119, 140, 142, 143, 144, 145, 146, 147, 148,
@@ -81,11 +84,13 @@ pub(super) const TEST: [u16; 150] = [
 ];
 
 /// `mini_train` (8 scenes).
+#[rustfmt::skip]
 pub(super) const MINI_TRAIN: [u16; 8] = [
     61, 553, 655, 757, 796, 1077, 1094, 1100,
 ];
 
 /// `mini_val` (2 scenes).
+#[rustfmt::skip]
 pub(super) const MINI_VAL: [u16; 2] = [
     103, 916,
 ];
