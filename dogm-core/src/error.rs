@@ -147,6 +147,34 @@ pub enum FilterError {
     /// Input that the filter cannot use (NaN pose, detection index out of range …).
     #[error("invalid cycle input: {0}")]
     InvalidInput(String),
+    /// A cycle's timestamp is older than the previous one.
+    #[error("cycle timestamp {timestamp_us} µs is before the previous cycle's {previous_us} µs")]
+    TimeWentBack {
+        /// This cycle (µs).
+        timestamp_us: i64,
+        /// The previous cycle (µs).
+        previous_us: i64,
+    },
+    /// A buffer or map has the wrong size or grid.
+    #[error("shape mismatch: {0}")]
+    Shape(String),
+    /// A corrector wants more history than the engine keeps.
+    #[error("corrector wants {wanted} maps of history but dogm.history_len is {kept}")]
+    HistoryTooShort {
+        /// Corrector's K.
+        wanted: usize,
+        /// Configured K.
+        kept: usize,
+    },
+    /// The corrector failed.
+    #[error(transparent)]
+    Corrector(#[from] CorrectorError),
+    /// The corrector returned non-finite or negative probabilities.
+    #[error("corrector output is not a probability map: {0}")]
+    BadCorrectorOutput(String),
+    /// Object clustering failed.
+    #[error("object clustering: {0}")]
+    Clustering(String),
 }
 
 /// An error reported by a [`crate::corrector::Corrector`] implementation.

@@ -1,0 +1,185 @@
+//! Heuristic fusion of the conventional DOGM with a corrector's output: paper Table I (spec §9).
+//!
+//! Per cell, with `s_G` the DOGM's arg-max, `s_N` the corrector's arg-max, `c` its probability
+//! and `d` the distance to the nearest current measurement (`d_meas`):
+//! ```text
+//! s_G = U : U                                   (only observed cells may change)
+//! s_G = F : s_N ∈ {U,F} → F;  S → S if NEAR(d) else F;  D → D if NEAR(d) else F
+//! s_G = S : s_N ∈ {U,F,S} → S;  D → D if c > c_min else S
+//! s_G = D : s_N ∈ {U,F,D} → D;  S → S if c > c_min else D
+//! ```
+//! `NEAR(d)` is `d ≤ d_min` ([`NearRule::Text`], the paper's rule text, default) or `d > d_min`
+//! ([`NearRule::Table`], the literal table). Occupancy is never removed; S ↔ D flips need
+//! confidence; free → occupied needs a nearby measurement.
+//!
+//! [`write_back`] turns the fused labels into the filter's next prior: a cell whose label changed
+//! becomes `clamp((1−β)·P + β·e_fused)`; cells newly labelled dynamic are reported so the particle
+//! filter gives them unassociated births (spec §7).
+
+use crate::error::FilterError;
+use crate::filter::bayes::clamp_normalise;
+use crate::filter::config::{FusionParams, NearRule};
+use crate::grid::{CellState, NUM_STATES, argmax_state};
+
+/// NEAR(d) under the configured reading.
+#[inline]
+pub fn is_near(d_meas_m: f32, p: &FusionParams) -> bool {
+    match p.near_rule {
+        NearRule::Text => d_meas_m <= p.d_min_m,
+        NearRule::Table => d_meas_m > p.d_min_m,
+    }
+}
+
+/// Table I for one cell.
+#[inline]
+pub fn fuse_cell(
+    s_g: CellState,
+    s_n: CellState,
+    confidence: f32,
+    d_meas_m: f32,
+    p: &FusionParams,
+) -> CellState {
+    use CellState::*;
+    match (s_g, s_n) {
+        (Unknown, _) => Unknown,
+        (Free, Unknown | Free) => Free,
+        (Free, Static) => {
+            if is_near(d_meas_m, p) {
+                Static
+            } else {
+                Free
+            }
+        }
+        (Free, Dynamic) => {
+            if is_near(d_meas_m, p) {
+                Dynamic
+            } else {
+                Free
+            }
+        }
+        (Static, Unknown | Free | Static) => Static,
+        (Static, Dynamic) => {
+            if confidence > p.c_min {
+                Dynamic
+            } else {
+                Static
+            }
+        }
+        (Dynamic, Unknown | Free | Dynamic) => Dynamic,
+        (Dynamic, Static) => {
+            if confidence > p.c_min {
+                Static
+            } else {
+                Dynamic
+            }
+        }
+    }
+}
+
+/// Arg-max state and its probability of a 4-vector.
+#[inline]
+pub fn label_and_confidence(p: [f32; NUM_STATES]) -> (CellState, f32) {
+    let s = argmax_state(p);
+    (s, p[s.index()])
+}
+
+/// Fuses two grids cell by cell. `dogm_planes` and `net_probs` are `4 × cells` channel-major in
+/// the same frame, `d_meas_m` has one entry per cell; writes the fused labels (channel indices).
+pub fn fuse_grid(
+    dogm_planes: &[f32],
+    net_probs: &[f32],
+    d_meas_m: &[f32],
+    p: &FusionParams,
+    fused_out: &mut [u8],
+) -> Result<(), FilterError> {
+    let n = fused_out.len();
+    if dogm_planes.len() != NUM_STATES * n
+        || net_probs.len() != NUM_STATES * n
+        || d_meas_m.len() != n
+    {
+        return Err(FilterError::Shape(format!(
+            "fuse_grid: {} cells but dogm {} / net {} / d_meas {} values",
+            n,
+            dogm_planes.len(),
+            net_probs.len(),
+            d_meas_m.len()
+        )));
+    }
+    for c in 0..n {
+        let g = [
+            dogm_planes[c],
+            dogm_planes[n + c],
+            dogm_planes[2 * n + c],
+            dogm_planes[3 * n + c],
+        ];
+        let q = [
+            net_probs[c],
+            net_probs[n + c],
+            net_probs[2 * n + c],
+            net_probs[3 * n + c],
+        ];
+        let (s_n, conf) = label_and_confidence(q);
+        fused_out[c] = fuse_cell(argmax_state(g), s_n, conf, d_meas_m[c], p) as u8;
+    }
+    Ok(())
+}
+
+/// Writes fused labels back into `planes` (channel-major, `4 × cells`): cells whose arg-max
+/// differs from `fused[c]` become `clamp((1−β)·P + β·e_fused)`. Sets `newly_dynamic[c]` for cells
+/// that turned dynamic (and clears it elsewhere). Returns the number of changed cells.
+pub fn write_back(
+    planes: &mut [f32],
+    fused: &[u8],
+    beta: f32,
+    p_min: f32,
+    p_max: f32,
+    newly_dynamic: &mut [bool],
+) -> usize {
+    let n = fused.len();
+    let mut changed = 0;
+    for c in 0..n {
+        let p = [planes[c], planes[n + c], planes[2 * n + c], planes[3 * n + c]];
+        let s_g = argmax_state(p);
+        let s_f = CellState::from_index(fused[c] as usize).unwrap_or(s_g);
+        newly_dynamic[c] = false;
+        if s_f == s_g {
+            continue;
+        }
+        changed += 1;
+        let mut q = p.map(|v| (1.0 - beta) * v);
+        q[s_f.index()] += beta;
+        let q = clamp_normalise(q, p_min, p_max, p);
+        for (k, v) in q.iter().enumerate() {
+            planes[k * n + c] = *v;
+        }
+        newly_dynamic[c] = s_f == CellState::Dynamic;
+    }
+    changed
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn unknown_never_changes() {
+        let p = FusionParams::default();
+        for s_n in CellState::ALL {
+            assert_eq!(fuse_cell(CellState::Unknown, s_n, 1.0, 0.0, &p), CellState::Unknown);
+        }
+    }
+
+    #[test]
+    fn write_back_moves_argmax_and_flags_new_dynamic() {
+        // 2 cells: static cell flipped to dynamic, free cell kept.
+        let mut planes = vec![0.05, 0.05, 0.05, 0.85, 0.85, 0.05, 0.05, 0.05];
+        let mut nd = vec![false; 2];
+        let changed = write_back(&mut planes, &[3, 1], 0.9, 0.01, 0.97, &mut nd);
+        assert_eq!(changed, 1);
+        assert!(nd[0] && !nd[1]);
+        let p0 = [planes[0], planes[2], planes[4], planes[6]];
+        assert_eq!(argmax_state(p0), CellState::Dynamic);
+        assert!((p0.iter().sum::<f32>() - 1.0).abs() < 1e-6);
+        assert_eq!([planes[1], planes[3], planes[5], planes[7]], [0.05, 0.85, 0.05, 0.05]);
+    }
+}

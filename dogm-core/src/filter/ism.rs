@@ -1,0 +1,757 @@
+//! The radar-centric inverse sensor model (spec §4) and the [`MeasurementGrid`] it fills.
+//!
+//! Per radar (pose `s_r`, boresight `ψ_r`, field of view = union of sectors from the config):
+//! 1. **Occupancy**: every detection stamps a Gaussian footprint in range/azimuth,
+//!    `o_j(q) = p_occ_max·exp(−d²/2)`, `d² = (Δr/σ_r)² + (Δθ/σ_θ)²`, cut at `d² ≤ n²`, only inside
+//!    the FOV. Per radar the cell keeps `m_occ = max_j o_j` and its arg-max detection `j*`.
+//! 2. **Dynamic share** `q_dyn` from `|ṙ_j*|` (ramp `v_lo → v_hi` mapped to `q_lo → q_hi`).
+//! 3. **Free space** inside the FOV up to `r_free(θ) = min(R(θ), min_j r_j − k_r·σ_r)` over
+//!    detections within `k_θ·σ_θ` of the bearing; `m_free = f_max·(1 − (1 − f_far/f_max)·r/R(θ))`.
+//!    Safety rule (default on): wherever any radar put occupancy, no radar adds free evidence.
+//! 4. **Likelihood**: `L = m_free·e_F + m_occ·((1−q)·e_S + q·e_D) + (1 − m_free − m_occ)·¼`, every
+//!    entry floored at `ε_L`; several radars multiply. Cells nobody observed keep *no evidence*
+//!    and the Bayes update skips them.
+//! 5. **Association** for the particle filter: `p_assoc = o_j*/p_occ_max` for valid Doppler (best
+//!    radar), `assoc_det = j*`; and the distance map `d_meas` for the fusion (spec §9).
+//!
+//! Conventions: all geometry is computed in *grid-local* metres, i.e. world metres minus
+//! `origin_cell·res`, so cell `(ix, iy)` has its centre at `((ix+½)·res, (iy+½)·res)` in f32
+//! without loss of precision far from the world origin. Azimuths are relative to the boresight.
+//! The free range `r_free` is tabulated over `u = tan θ` (uniform bins, finer than the configured
+//! angular bin everywhere), which avoids an `atan2` per cell in the free-space pass; a row's
+//! candidate cells come from intersecting the row with each sector (two half-planes and a disk),
+//! so the pass costs about the FOV's area, not the grid's. This is hand-written because it is the
+//! algorithm itself; no crate does it.
+
+use rayon::prelude::*;
+
+use crate::error::FilterError;
+use crate::filter::config::{DistanceMetric, FusionParams, IsmParams, MAX_FOV_SECTORS};
+use crate::grid::{GridSpec, NUM_STATES};
+use crate::input::CycleInput;
+
+/// `assoc_det` value of cells without an associated detection.
+pub const NO_DETECTION: u32 = u32::MAX;
+
+/// Most radars one cycle may have (the occupancy mask is a `u32` bitset).
+pub const MAX_RADARS: usize = 32;
+
+/// Geometry of one detection, grid-local (see module doc).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct DetectionGeometry {
+    /// Detection position (m, grid-local).
+    pub pos_m: [f32; 2],
+    /// Position of the sensor that saw it (m, grid-local).
+    pub sensor_m: [f32; 2],
+    /// Range from the sensor (m).
+    pub range_m: f32,
+    /// Unit vector sensor → detection (grid axes = world axes).
+    pub dir: [f32; 2],
+    /// Bearing relative to the sensor's boresight (rad).
+    pub bearing_rad: f32,
+    /// Effective range σ (m), floored at the cell size.
+    pub sigma_range_m: f32,
+    /// Effective azimuth σ (rad), floored so that the lateral σ is at least one cell.
+    pub sigma_azimuth_rad: f32,
+    /// Compensated range rate (m/s).
+    pub range_rate_mps: f32,
+    /// Doppler trustworthy.
+    pub doppler_valid: bool,
+    /// Index into the cycle's radar views.
+    pub view: u16,
+    /// False for degenerate detections (at the sensor) that are ignored.
+    pub usable: bool,
+}
+
+/// The measurement grid of one cycle: per-cell ISM likelihood, association, and `d_meas`.
+///
+/// Laid out like the filter grid it belongs to (world-aligned, `origin_cell`), cell index
+/// `c = ix + side·iy`.
+#[derive(Debug, Clone)]
+pub struct MeasurementGrid {
+    spec: GridSpec,
+    origin_cell: [i64; 2],
+    lik: Vec<[f32; NUM_STATES]>,
+    evidence: Vec<bool>,
+    occ_mask: Vec<u32>,
+    p_assoc: Vec<f32>,
+    assoc_det: Vec<u32>,
+    d_meas_m: Vec<f32>,
+    detections: Vec<DetectionGeometry>,
+}
+
+impl MeasurementGrid {
+    /// An empty grid (no evidence anywhere).
+    pub fn new(spec: GridSpec) -> Self {
+        let n = spec.cells();
+        MeasurementGrid {
+            spec,
+            origin_cell: [0, 0],
+            lik: vec![[1.0; NUM_STATES]; n],
+            evidence: vec![false; n],
+            occ_mask: vec![0; n],
+            p_assoc: vec![0.0; n],
+            assoc_det: vec![NO_DETECTION; n],
+            d_meas_m: vec![f32::INFINITY; n],
+            detections: Vec::new(),
+        }
+    }
+
+    /// Grid geometry.
+    pub fn spec(&self) -> &GridSpec {
+        &self.spec
+    }
+
+    /// World cell of grid cell (0, 0).
+    pub fn origin_cell(&self) -> [i64; 2] {
+        self.origin_cell
+    }
+
+    /// Whether any radar observed cell `c` this cycle.
+    #[inline]
+    pub fn has_evidence(&self, c: usize) -> bool {
+        self.evidence[c]
+    }
+
+    /// Per-cell evidence flags.
+    pub fn evidence(&self) -> &[bool] {
+        &self.evidence
+    }
+
+    /// Normalised likelihood 4-vector of cell `c` (U, F, S, D); uniform without evidence.
+    #[inline]
+    pub fn likelihood(&self, c: usize) -> [f32; NUM_STATES] {
+        if !self.evidence[c] {
+            return [0.25; NUM_STATES];
+        }
+        let l = self.lik[c];
+        let s = l[0] + l[1] + l[2] + l[3];
+        [l[0] / s, l[1] / s, l[2] / s, l[3] / s]
+    }
+
+    /// Unnormalised likelihood products (positive; proportional to [`Self::likelihood`]).
+    pub(crate) fn raw_likelihood(&self) -> &[[f32; NUM_STATES]] {
+        &self.lik
+    }
+
+    /// Whether some radar put occupancy into cell `c`.
+    #[inline]
+    pub fn occupied(&self, c: usize) -> bool {
+        self.occ_mask[c] != 0
+    }
+
+    /// Association probability per cell (0 without a valid-Doppler detection).
+    pub fn p_assoc(&self) -> &[f32] {
+        &self.p_assoc
+    }
+
+    /// Associated detection per cell (index into the cycle's detections, [`NO_DETECTION`] if none).
+    pub fn assoc_det(&self) -> &[u32] {
+        &self.assoc_det
+    }
+
+    /// Distance from each cell centre to the nearest current detection (m, in the configured
+    /// metric). Exact up to the fusion's `d_min_m` (and beyond, within that radius's bounding
+    /// box); `+∞` farther away.
+    pub fn d_meas_m(&self) -> &[f32] {
+        &self.d_meas_m
+    }
+
+    /// Geometry of the cycle's detections, in input order.
+    pub fn detections(&self) -> &[DetectionGeometry] {
+        &self.detections
+    }
+
+    fn reset(&mut self, origin_cell: [i64; 2]) {
+        self.origin_cell = origin_cell;
+        let chunk = super::par::CELL_CHUNK;
+        self.lik
+            .par_chunks_mut(chunk)
+            .for_each(|s| s.fill([1.0; NUM_STATES]));
+        self.evidence.par_chunks_mut(chunk).for_each(|s| s.fill(false));
+        self.occ_mask.par_chunks_mut(chunk).for_each(|s| s.fill(0));
+        self.p_assoc.par_chunks_mut(chunk).for_each(|s| s.fill(0.0));
+        self.assoc_det
+            .par_chunks_mut(chunk)
+            .for_each(|s| s.fill(NO_DETECTION));
+        self.d_meas_m
+            .par_chunks_mut(chunk)
+            .for_each(|s| s.fill(f32::INFINITY));
+    }
+}
+
+/// Checks a cycle input for values the filter cannot use (NaN/∞, bad indices, too many radars).
+pub fn validate_input(input: &CycleInput) -> Result<(), FilterError> {
+    let e = &input.ego;
+    if !(e.x_m.is_finite() && e.y_m.is_finite() && e.yaw_rad.is_finite()) {
+        return Err(FilterError::InvalidInput(format!(
+            "ego pose is not finite: ({}, {}, {}) at t = {} µs",
+            e.x_m, e.y_m, e.yaw_rad, input.timestamp_us
+        )));
+    }
+    if input.radars.len() > MAX_RADARS {
+        return Err(FilterError::InvalidInput(format!(
+            "{} radar views, at most {MAX_RADARS} supported",
+            input.radars.len()
+        )));
+    }
+    for (i, r) in input.radars.iter().enumerate() {
+        if !(r.sensor_world_m[0].is_finite()
+            && r.sensor_world_m[1].is_finite()
+            && r.yaw_world_rad.is_finite())
+        {
+            return Err(FilterError::InvalidInput(format!(
+                "radar view {i} ({}) has a non-finite pose",
+                crate::input::RADAR_CHANNELS
+                    .get(r.radar as usize)
+                    .copied()
+                    .unwrap_or("unknown channel")
+            )));
+        }
+    }
+    for (j, d) in input.detections.iter().enumerate() {
+        if !(d.pos_world_m[0].is_finite()
+            && d.pos_world_m[1].is_finite()
+            && d.range_rate_mps.is_finite()
+            && d.rcs_dbsm.is_finite())
+        {
+            return Err(FilterError::InvalidInput(format!(
+                "detection {j} has a non-finite value (pos {:?}, range rate {}, rcs {})",
+                d.pos_world_m, d.range_rate_mps, d.rcs_dbsm
+            )));
+        }
+        if d.view as usize >= input.radars.len() {
+            return Err(FilterError::InvalidInput(format!(
+                "detection {j} refers to radar view {} but the cycle has {} views",
+                d.view,
+                input.radars.len()
+            )));
+        }
+    }
+    Ok(())
+}
+
+/// The ISM: configuration, the FOV table, and scratch buffers (allocated once).
+#[derive(Debug, Clone)]
+pub struct Ism {
+    spec: GridSpec,
+    p: IsmParams,
+    /// u = tan θ range covered by the tables: [−u_max, u_max].
+    u_max: f32,
+    inv_du: f32,
+    n_bins: usize,
+    /// FOV range per u-bin (0 outside every sector).
+    fov_bins: Vec<f32>,
+    /// Free range per radar and u-bin (`radar·n_bins + b`).
+    free_bins: Vec<f32>,
+    occ_scratch: Vec<f32>,
+    det_scratch: Vec<u32>,
+    touched: Vec<u32>,
+}
+
+impl Ism {
+    /// Builds the FOV tables for a grid and validated parameters.
+    pub fn new(spec: GridSpec, p: IsmParams) -> Self {
+        let u_max = p.max_half_angle_rad.tan();
+        let du = p.azimuth_bin_rad.tan();
+        let n_bins = ((2.0 * u_max / du).ceil() as usize).max(1);
+        let du = 2.0 * u_max / n_bins as f32;
+        let fov_bins = (0..n_bins)
+            .map(|b| {
+                let u = -u_max + (b as f32 + 0.5) * du;
+                let theta = u.atan().abs();
+                p.fov
+                    .iter()
+                    .filter(|(half, _)| theta <= *half)
+                    .map(|(_, r)| *r)
+                    .fold(0.0f32, f32::max)
+            })
+            .collect();
+        let n = spec.cells();
+        Ism {
+            spec,
+            u_max,
+            inv_du: 1.0 / du,
+            n_bins,
+            fov_bins,
+            free_bins: Vec::with_capacity(n_bins * 5),
+            occ_scratch: vec![0.0; n],
+            det_scratch: vec![NO_DETECTION; n],
+            touched: Vec::with_capacity(n),
+            p,
+        }
+    }
+
+    /// Validated parameters.
+    pub fn params(&self) -> &IsmParams {
+        &self.p
+    }
+
+    #[inline]
+    fn bin(&self, u: f32) -> usize {
+        (((u + self.u_max) * self.inv_du) as usize).min(self.n_bins - 1)
+    }
+
+    /// FOV range (m) at a point given in the sensor frame (`x_s` along boresight), 0 outside.
+    #[inline]
+    fn fov_range(&self, x_s: f32, y_s: f32) -> f32 {
+        if x_s <= 0.0 {
+            return 0.0;
+        }
+        let u = y_s / x_s;
+        if u.abs() >= self.u_max {
+            return 0.0;
+        }
+        self.fov_bins[self.bin(u)]
+    }
+
+    /// Fills `out` from one cycle's detections, for a filter grid with `origin_cell`.
+    pub fn compute(
+        &mut self,
+        input: &CycleInput,
+        origin_cell: [i64; 2],
+        fusion: &FusionParams,
+        out: &mut MeasurementGrid,
+    ) -> Result<(), FilterError> {
+        validate_input(input)?;
+        if out.spec != self.spec {
+            return Err(FilterError::InvalidInput(format!(
+                "measurement grid {:?} does not match the ISM grid {:?}",
+                out.spec, self.spec
+            )));
+        }
+        out.reset(origin_cell);
+        let res = self.spec.resolution_m;
+        let res64 = f64::from(res);
+        let corner = [origin_cell[0] as f64 * res64, origin_cell[1] as f64 * res64];
+        let local = |w: [f64; 2]| [(w[0] - corner[0]) as f32, (w[1] - corner[1]) as f32];
+
+        // Per-detection geometry.
+        out.detections.clear();
+        for d in &input.detections {
+            let view = &input.radars[d.view as usize];
+            let s = local(view.sensor_world_m);
+            let q = local(d.pos_world_m);
+            let (dx, dy) = (q[0] - s[0], q[1] - s[1]);
+            let range = (dx * dx + dy * dy).sqrt();
+            let usable = range > 1e-3;
+            let dir = if usable {
+                [dx / range, dy / range]
+            } else {
+                [1.0, 0.0]
+            };
+            let (sb, cb) = (view.yaw_world_rad as f32).sin_cos();
+            let bearing = (cb * dir[1] - sb * dir[0]).atan2(cb * dir[0] + sb * dir[1]);
+            out.detections.push(DetectionGeometry {
+                pos_m: q,
+                sensor_m: s,
+                range_m: range,
+                dir,
+                bearing_rad: bearing,
+                sigma_range_m: self.p.sigma_range_m.max(res),
+                sigma_azimuth_rad: self.p.sigma_azimuth_rad.max(res / range.max(1e-3)),
+                range_rate_mps: d.range_rate_mps,
+                doppler_valid: d.doppler_valid,
+                view: d.view,
+                usable,
+            });
+        }
+
+        let n_radars = input.radars.len();
+        self.free_bins.clear();
+        for _ in 0..n_radars {
+            self.free_bins.extend_from_slice(&self.fov_bins);
+        }
+
+        // Phase A: occupancy footprints per radar (sequential scatter), free-range blocking,
+        // association and d_meas.
+        for (r, view) in input.radars.iter().enumerate() {
+            let (sb, cb) = (view.yaw_world_rad as f32).sin_cos();
+            self.touched.clear();
+            for (j, g) in out.detections.iter().enumerate() {
+                if g.view as usize != r || !g.usable {
+                    continue;
+                }
+                self.stamp_occupancy(j as u32, g, [cb, sb]);
+                self.block_free(r, g);
+            }
+            let p_occ_max = self.p.p_occ_max;
+            for &c in &self.touched {
+                let c = c as usize;
+                let m = self.occ_scratch[c];
+                let j = self.det_scratch[c];
+                self.occ_scratch[c] = 0.0;
+                let g = &out.detections[j as usize];
+                let q = self.q_dyn(g);
+                let u0 = 0.25 * (1.0 - m);
+                let eps = self.p.epsilon_l;
+                let l = [
+                    u0.max(eps),
+                    u0.max(eps),
+                    (u0 + m * (1.0 - q)).max(eps),
+                    (u0 + m * q).max(eps),
+                ];
+                let acc = &mut out.lik[c];
+                for k in 0..NUM_STATES {
+                    acc[k] *= l[k];
+                }
+                out.evidence[c] = true;
+                out.occ_mask[c] |= 1u32 << r;
+                if g.doppler_valid {
+                    let pa = m / p_occ_max;
+                    if pa > out.p_assoc[c] || (pa == out.p_assoc[c] && j < out.assoc_det[c]) {
+                        out.p_assoc[c] = pa;
+                        out.assoc_det[c] = j;
+                    }
+                }
+            }
+        }
+        self.stamp_d_meas(fusion, out);
+
+        // Phase B: free space, parallel over row blocks (each cell is independent).
+        let side = self.spec.side();
+        let rows_per_chunk = (super::par::CELL_CHUNK / side).max(1);
+        let this = &*self;
+        let occ_mask = &out.occ_mask;
+        out.lik
+            .par_chunks_mut(rows_per_chunk * side)
+            .zip(out.evidence.par_chunks_mut(rows_per_chunk * side))
+            .enumerate()
+            .for_each(|(k, (lik, ev))| {
+                let iy0 = k * rows_per_chunk;
+                let rows = lik.len() / side;
+                for row in 0..rows {
+                    let iy = iy0 + row;
+                    let lrow = &mut lik[row * side..(row + 1) * side];
+                    let erow = &mut ev[row * side..(row + 1) * side];
+                    let mrow = &occ_mask[iy * side..(iy + 1) * side];
+                    for (r, view) in input.radars.iter().enumerate() {
+                        let s = local(view.sensor_world_m);
+                        this.free_row(r, s, view.yaw_world_rad as f32, iy, lrow, erow, mrow);
+                    }
+                }
+            });
+        Ok(())
+    }
+
+    #[inline]
+    fn q_dyn(&self, g: &DetectionGeometry) -> f32 {
+        if !g.doppler_valid {
+            return self.p.q_invalid_doppler;
+        }
+        let v = g.range_rate_mps.abs();
+        let p = &self.p;
+        if p.v_hi_mps <= p.v_lo_mps {
+            return if v >= p.v_hi_mps { p.q_hi } else { p.q_lo };
+        }
+        let t = ((v - p.v_lo_mps) / (p.v_hi_mps - p.v_lo_mps)).clamp(0.0, 1.0);
+        p.q_lo + t * (p.q_hi - p.q_lo)
+    }
+
+    /// Scatters one detection's footprint into the per-radar scratch (max, lowest index on ties).
+    fn stamp_occupancy(&mut self, j: u32, g: &DetectionGeometry, bore: [f32; 2]) {
+        let res = self.spec.resolution_m;
+        let side = self.spec.side() as i64;
+        let n_sig = self.p.footprint_sigmas;
+        let a = n_sig * g.sigma_range_m;
+        let ang = (n_sig * g.sigma_azimuth_rad).min(std::f32::consts::FRAC_PI_2);
+        let b = (g.range_m + a) * ang.sin();
+        let ext_x = a * g.dir[0].abs() + b * g.dir[1].abs() + res;
+        let ext_y = a * g.dir[1].abs() + b * g.dir[0].abs() + res;
+        let ix0 = (((g.pos_m[0] - ext_x) / res).floor() as i64).max(0);
+        let ix1 = (((g.pos_m[0] + ext_x) / res).floor() as i64).min(side - 1);
+        let iy0 = (((g.pos_m[1] - ext_y) / res).floor() as i64).max(0);
+        let iy1 = (((g.pos_m[1] + ext_y) / res).floor() as i64).min(side - 1);
+        if ix0 > ix1 || iy0 > iy1 {
+            return;
+        }
+        let inv_sr = 1.0 / g.sigma_range_m;
+        let inv_st = 1.0 / g.sigma_azimuth_rad;
+        let d2_max = n_sig * n_sig;
+        let p_occ_max = self.p.p_occ_max;
+        let side = side as usize;
+        for iy in iy0 as usize..=iy1 as usize {
+            let qy = (iy as f32 + 0.5) * res - g.sensor_m[1];
+            for ix in ix0 as usize..=ix1 as usize {
+                let qx = (ix as f32 + 0.5) * res - g.sensor_m[0];
+                let rq = (qx * qx + qy * qy).sqrt();
+                let dr = rq - g.range_m;
+                if dr.abs() > a {
+                    continue;
+                }
+                let cross = g.dir[0] * qy - g.dir[1] * qx;
+                let dot = g.dir[0] * qx + g.dir[1] * qy;
+                let dth = cross.atan2(dot);
+                let tr = dr * inv_sr;
+                let tt = dth * inv_st;
+                let d2 = tr * tr + tt * tt;
+                if d2 > d2_max {
+                    continue;
+                }
+                // FOV gate in the sensor frame.
+                let xs = bore[0] * qx + bore[1] * qy;
+                let ys = bore[0] * qy - bore[1] * qx;
+                if rq > self.fov_range(xs, ys) {
+                    continue;
+                }
+                let o = p_occ_max * (-0.5 * d2).exp();
+                let c = ix + side * iy;
+                let cur = self.occ_scratch[c];
+                if cur == 0.0 {
+                    if o > 0.0 {
+                        self.touched.push(c as u32);
+                        self.occ_scratch[c] = o;
+                        self.det_scratch[c] = j;
+                    }
+                } else if o > cur || (o == cur && j < self.det_scratch[c]) {
+                    self.occ_scratch[c] = o;
+                    self.det_scratch[c] = j;
+                }
+            }
+        }
+    }
+
+    /// Shortens radar `r`'s free range around one detection's bearing.
+    fn block_free(&mut self, r: usize, g: &DetectionGeometry) {
+        let half = self.p.free_azimuth_sigmas * g.sigma_azimuth_rad;
+        let amax = self.p.max_half_angle_rad;
+        let lo = (g.bearing_rad - half).max(-amax);
+        let hi = (g.bearing_rad + half).min(amax);
+        if lo > hi {
+            return;
+        }
+        let stop = (g.range_m - self.p.free_range_sigmas * g.sigma_range_m).max(0.0);
+        let b0 = self.bin(lo.tan().max(-self.u_max));
+        let b1 = self.bin(hi.tan().min(self.u_max));
+        let bins = &mut self.free_bins[r * self.n_bins..(r + 1) * self.n_bins];
+        for v in &mut bins[b0..=b1] {
+            *v = v.min(stop);
+        }
+    }
+
+    fn stamp_d_meas(&self, fusion: &FusionParams, out: &mut MeasurementGrid) {
+        let res = self.spec.resolution_m;
+        let side = self.spec.side() as i64;
+        let radius = fusion.d_min_m.max(0.0);
+        for g in &out.detections {
+            let ix0 = (((g.pos_m[0] - radius) / res).floor() as i64).max(0);
+            let ix1 = (((g.pos_m[0] + radius) / res).floor() as i64).min(side - 1);
+            let iy0 = (((g.pos_m[1] - radius) / res).floor() as i64).max(0);
+            let iy1 = (((g.pos_m[1] + radius) / res).floor() as i64).min(side - 1);
+            if ix0 > ix1 || iy0 > iy1 {
+                continue;
+            }
+            for iy in iy0..=iy1 {
+                let dy = ((iy as f32 + 0.5) * res - g.pos_m[1]).abs();
+                for ix in ix0..=ix1 {
+                    let dx = ((ix as f32 + 0.5) * res - g.pos_m[0]).abs();
+                    let d = match fusion.metric {
+                        DistanceMetric::Linf => dx.max(dy),
+                        DistanceMetric::L2 => (dx * dx + dy * dy).sqrt(),
+                    };
+                    let c = (ix + side * iy) as usize;
+                    if d < out.d_meas_m[c] {
+                        out.d_meas_m[c] = d;
+                    }
+                }
+            }
+        }
+    }
+
+    /// Free-space evidence of radar `r` along grid row `iy`.
+    #[allow(clippy::too_many_arguments)]
+    fn free_row(
+        &self,
+        r: usize,
+        s: [f32; 2],
+        yaw: f32,
+        iy: usize,
+        lik: &mut [[f32; NUM_STATES]],
+        ev: &mut [bool],
+        occ_mask: &[u32],
+    ) {
+        let res = self.spec.resolution_m;
+        let side = self.spec.side();
+        let (sb, cb) = yaw.sin_cos();
+        let dy = (iy as f32 + 0.5) * res - s[1];
+        // Candidate column intervals, one per sector.
+        let mut iv = [(0i64, -1i64); MAX_FOV_SECTORS];
+        let mut n_iv = 0;
+        for &(half, range) in &self.p.fov {
+            let t = half.tan();
+            let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
+            let disk = range * range - dy * dy;
+            if disk < 0.0 {
+                continue;
+            }
+            let rr = disk.sqrt();
+            lo = lo.max(-rr);
+            hi = hi.min(rr);
+            // a·dx + b ≤ 0 for both boundary half-planes.
+            let mut empty = false;
+            for (a, b) in [(-sb - t * cb, dy * (cb - t * sb)), (sb - t * cb, -dy * (cb + t * sb))] {
+                if a > 0.0 {
+                    hi = hi.min(-b / a);
+                } else if a < 0.0 {
+                    lo = lo.max(-b / a);
+                } else if b > 0.0 {
+                    empty = true;
+                }
+            }
+            if empty || lo > hi {
+                continue;
+            }
+            let c0 = (((s[0] + lo) / res - 0.5).floor() as i64 - 1).max(0);
+            let c1 = (((s[0] + hi) / res - 0.5).ceil() as i64 + 1).min(side as i64 - 1);
+            if c0 <= c1 {
+                iv[n_iv] = (c0, c1);
+                n_iv += 1;
+            }
+        }
+        if n_iv == 0 {
+            return;
+        }
+        let iv = &mut iv[..n_iv];
+        iv.sort_unstable();
+        let bins = &self.free_bins[r * self.n_bins..(r + 1) * self.n_bins];
+        let p = &self.p;
+        let eps = p.epsilon_l;
+        let mask_any = p.occupancy_blocks_free;
+        let bit = 1u32 << r;
+        let mut next = 0i64;
+        for &(c0, c1) in iv.iter() {
+            let start = c0.max(next);
+            if start > c1 {
+                continue;
+            }
+            next = c1 + 1;
+            for ix in start as usize..=c1 as usize {
+                let m = occ_mask[ix];
+                if (mask_any && m != 0) || (m & bit) != 0 {
+                    continue;
+                }
+                let dx = (ix as f32 + 0.5) * res - s[0];
+                let xs = cb * dx + sb * dy;
+                if xs <= 0.0 {
+                    continue;
+                }
+                let ys = cb * dy - sb * dx;
+                let u = ys / xs;
+                if u.abs() >= self.u_max {
+                    continue;
+                }
+                let b = self.bin(u);
+                let rf = bins[b];
+                let r2 = xs * xs + ys * ys;
+                if r2 >= rf * rf {
+                    continue;
+                }
+                let rq = r2.sqrt();
+                let m_free = p.f_max - (p.f_max - p.f_far) * (rq / self.fov_bins[b]);
+                let u0 = (0.25 * (1.0 - m_free)).max(eps);
+                let lf = (m_free + 0.25 * (1.0 - m_free)).max(eps);
+                let acc = &mut lik[ix];
+                acc[0] *= u0;
+                acc[1] *= lf;
+                acc[2] *= u0;
+                acc[3] *= u0;
+                ev[ix] = true;
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::filter::config::DogmConfig;
+    use crate::grid::EgoPose2;
+    use crate::input::{Detection, RadarView};
+
+    fn setup() -> Result<(GridSpec, Ism, FusionParams), Box<dyn std::error::Error>> {
+        let spec = GridSpec::new(25.6, 0.4)?;
+        let p = DogmConfig::default().validate()?;
+        Ok((spec, Ism::new(spec, p.ism), p.fusion))
+    }
+
+    fn one_radar(dets: &[([f64; 2], f32)]) -> CycleInput {
+        CycleInput {
+            timestamp_us: 0,
+            ego: EgoPose2::default(),
+            radars: vec![RadarView {
+                radar: 0,
+                sensor_world_m: [0.0, 0.0],
+                yaw_world_rad: 0.0,
+                timestamp_us: 0,
+            }],
+            detections: dets
+                .iter()
+                .map(|(p, rr)| Detection {
+                    pos_world_m: *p,
+                    view: 0,
+                    range_rate_mps: *rr,
+                    rcs_dbsm: 0.0,
+                    doppler_valid: true,
+                })
+                .collect(),
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn occupancy_free_and_shadow() -> Result<(), Box<dyn std::error::Error>> {
+        let (spec, mut ism, fusion) = setup()?;
+        let origin = spec.origin_cell_for(0.0, 0.0);
+        let mut mg = MeasurementGrid::new(spec);
+        ism.compute(&one_radar(&[([8.0, 0.0], 0.0)]), origin, &fusion, &mut mg)?;
+        let cell = |x: f64, y: f64| -> Result<usize, Box<dyn std::error::Error>> {
+            let (ix, iy) = spec.world_cell_of(origin, x, y).ok_or("outside")?;
+            Ok(spec.index(ix, iy))
+        };
+        // At the detection: static dominates.
+        let l = mg.likelihood(cell(8.1, 0.1)?);
+        assert!(l[2] > 0.6 && l[2] > l[3], "{l:?}");
+        // Between sensor and detection: free.
+        let l = mg.likelihood(cell(4.1, 0.1)?);
+        assert!(l[1] > 0.7, "{l:?}");
+        // Behind the detection (shadow): no evidence.
+        assert!(!mg.has_evidence(cell(11.0, 0.1)?));
+        // Behind the sensor (outside FOV): no evidence.
+        assert!(!mg.has_evidence(cell(-3.0, 0.1)?));
+        // Off to the side but inside ±45°: free.
+        assert!(mg.likelihood(cell(6.0, 4.0)?)[1] > 0.6);
+        // d_meas: 0.1 m at the detection's own cell centre (L∞), +∞ far away.
+        let d = mg.d_meas_m()[cell(8.1, 0.1)?];
+        assert!((d - 0.2).abs() < 1e-5, "{d}");
+        assert!(mg.d_meas_m()[cell(2.0, 2.0)?].is_infinite());
+        Ok(())
+    }
+
+    #[test]
+    fn moving_detection_is_dynamic_and_associated() -> Result<(), Box<dyn std::error::Error>> {
+        let (spec, mut ism, fusion) = setup()?;
+        let origin = spec.origin_cell_for(0.0, 0.0);
+        let mut mg = MeasurementGrid::new(spec);
+        ism.compute(&one_radar(&[([8.0, 0.0], -5.0)]), origin, &fusion, &mut mg)?;
+        let (ix, iy) = spec.world_cell_of(origin, 8.1, 0.1).ok_or("outside")?;
+        let c = spec.index(ix, iy);
+        let l = mg.likelihood(c);
+        assert!(l[3] > 0.6 && l[3] > l[2], "{l:?}");
+        assert_eq!(mg.assoc_det()[c], 0);
+        // Cell centre (8.2, 0.2): d² = (0.2/0.5)² + (0.2/0.4)² ⇒ p_assoc = e^{−0.205} ≈ 0.81.
+        assert!((mg.p_assoc()[c] - 0.815).abs() < 0.01, "{}", mg.p_assoc()[c]);
+        Ok(())
+    }
+
+    #[test]
+    fn nan_input_is_an_error() -> Result<(), Box<dyn std::error::Error>> {
+        let (spec, mut ism, fusion) = setup()?;
+        let mut mg = MeasurementGrid::new(spec);
+        let mut input = one_radar(&[([f64::NAN, 0.0], 0.0)]);
+        assert!(ism.compute(&input, [0, 0], &fusion, &mut mg).is_err());
+        input.detections[0].pos_world_m = [1.0, 1.0];
+        input.detections[0].view = 3;
+        assert!(ism.compute(&input, [0, 0], &fusion, &mut mg).is_err());
+        Ok(())
+    }
+}
