@@ -9,7 +9,8 @@
 //! 2. each method's hard labels are added to its Table II confusion matrix;
 //! 3. each method's objects join its Table III/IV sample list.
 //!
-//! Maps of one keyframe must share grid geometry and frame with the baseline's (checked).
+//! Maps of one keyframe must share grid geometry and frame with the baseline's (checked). The
+//! baseline run's ego pose at the keyframe defines the detection square of that keyframe.
 
 use dogm_core::grid::{EgoPose2, GridFrame, GridSpec};
 use labeler::{GtLabels, LabelBox, LabelStats, Labeler, LabelerConfig};
@@ -48,8 +49,6 @@ pub struct KeyframeGt {
     pub sample_token: String,
     /// Keyframe time (µs).
     pub timestamp_us: i64,
-    /// Flat ego pose at the keyframe (world frame).
-    pub ego: EgoPose2,
     /// Every annotation of the keyframe, world frame.
     pub objects: Vec<GtObject>,
 }
@@ -68,6 +67,8 @@ pub struct SceneGt {
 pub struct KeyframeRun {
     /// nuScenes sample token of the keyframe.
     pub sample_token: String,
+    /// Flat ego pose of the cycle (world frame); the baseline's defines the detection square.
+    pub ego: EgoPose2,
     /// Grid geometry of the map.
     pub spec: GridSpec,
     /// Frame of the map's cells.
@@ -213,7 +214,7 @@ where
                 acc.confusion.add(&gt.labels, &r.labels)?;
                 acc.samples.push(SampleDetections {
                     sample_token: kf.sample_token.clone(),
-                    ego: kf.ego,
+                    ego: base.ego,
                     gt: kf.objects.clone(),
                     preds: r.objects.clone(),
                 });

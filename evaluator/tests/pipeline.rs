@@ -73,7 +73,6 @@ fn scene() -> SceneGt {
         keyframes: vec![KeyframeGt {
             sample_token: "tok0".into(),
             timestamp_us: 0,
-            ego: EgoPose2::default(),
             objects: objects(),
         }],
     }
@@ -99,6 +98,7 @@ fn baseline_labels() -> Vec<u8> {
 fn baseline_run() -> KeyframeRun {
     KeyframeRun {
         sample_token: "tok0".into(),
+        ego: EgoPose2::default(),
         spec: spec(),
         frame: frame(),
         labels: baseline_labels(),

@@ -8,12 +8,14 @@
 //!   cell-in-box rasterisation on cell centres;
 //! - [`label`]: the rules ([`Labeler`]), hard labels and one-hot maps;
 //! - [`config`]: the `[labeler]` config section ([`LabelerConfig`]);
+//! - [`drive`]: runs the DOGM over a scene and snapshots every keyframe (map, objects, boxes);
 //! - [`output`]: `.npy` files and Fig.-2-style PNGs (DOGMap | GT side by side).
 //!
 //! Depends on dogm-core only (grid geometry comes from [`dogm_core::grid::GridSpec`]).
 
 pub mod boxes;
 pub mod config;
+pub mod drive;
 pub mod error;
 pub mod label;
 pub mod output;
