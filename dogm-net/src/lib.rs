@@ -1,1 +1,48 @@
-//! dogm-net
+//! # dogm-net
+//!
+//! The learned half of the hybrid radar DOGM (Ronecker et al. 2024, §III-B): an encoder-decoder
+//! with skip connections, in burn 0.22.1, that reads the current and K−1 previous DOGMaps (all in
+//! the current ego view) and predicts corrected cell states, which dogm-core's heuristic fusion
+//! merges back.
+//!
+//! - [`config`]: the `[net]` config section ([`NetConfig`], [`ArchConfig`], [`LossConfig`]);
+//! - [`device`]: run-time backend choice (`flex` | `ndarray` | `wgpu`);
+//! - [`layers`], [`model`]: the network ([`DogmUNet`]; tensor layout under `# Shapes` on
+//!   [`DogmUNet::forward`]);
+//! - [`loss`]: class weights from label frequencies and the masked weighted cross-entropy;
+//! - [`train`]: batches, seeded crops and the Adam training step the trainer calls;
+//! - [`checkpoint`]: checkpoint directories (burn record, safetensors with PyTorch names,
+//!   `config.json`, `metadata.json`), atomic writes, checked loads;
+//! - [`corrector`]: [`NetCorrector`], the `dogm_core::Corrector` implementation.
+//!
+//! ## Conventions
+//! Host buffers are channel-major f32 in dogm-core's `[state][iy][ix]` layout; class order
+//! unknown, free, static, dynamic (`dogm_core::grid::CellState`). Batches are NCHW.
+//!
+//! ## Performance notes (levers measured for issue 5; numbers in the crate's bench report)
+//! burn-flex has no backward convolution: its conv weight gradient falls back to a generic
+//! routine that dominates training at high resolution. The default network therefore has a
+//! space-to-depth stem (no 3×3 convolution at full resolution) and, while training, computes
+//! every convolution as im2col + gemm ([`config::ConvImpl::Auto`]).
+
+pub mod checkpoint;
+pub mod config;
+pub mod corrector;
+pub mod device;
+pub mod error;
+pub mod layers;
+pub mod loss;
+pub mod model;
+pub mod train;
+
+pub use checkpoint::{
+    CheckpointConfig, CheckpointMetadata, LoadedCheckpoint, load_checkpoint, load_checkpoint_for,
+    save_checkpoint,
+};
+pub use config::{ArchConfig, ConvImpl, LossConfig, NetConfig, Norm, Stem, WeightScheme};
+pub use corrector::NetCorrector;
+pub use device::DeviceChoice;
+pub use error::{CheckpointError, DeviceError, NetError};
+pub use loss::{ClassWeights, LabelCounts};
+pub use model::DogmUNet;
+pub use train::{Batch, CropSampler, Sample, TrainState, train_step};

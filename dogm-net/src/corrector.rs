@@ -1,0 +1,97 @@
+//! [`NetCorrector`]: the network behind dogm-core's [`Corrector`] seam.
+//!
+//! dogm-core keeps the history of its maps, aligns the last K into the current ego view and
+//! hands the stacked `4K × side × side` buffer to [`Corrector::correct`]; this runs the network
+//! on the selected device and writes the per-cell softmax probabilities (`4 × side × side`,
+//! channel-major) that dogm-core's heuristic fusion (paper Table I) merges back.
+
+use burn::prelude::*;
+use burn::tensor::activation::softmax;
+
+use crate::checkpoint::{LoadedCheckpoint, load_checkpoint_for};
+use crate::device::DeviceChoice;
+use crate::error::NetError;
+use crate::model::{DogmUNet, stacks_to_tensor, tensor_to_vec};
+use dogm_core::corrector::Corrector;
+use dogm_core::error::CorrectorError;
+use dogm_core::grid::{GridSpec, NUM_STATES};
+
+/// A trained network used as the hybrid DOGM's state corrector.
+#[derive(Debug)]
+pub struct NetCorrector {
+    model: DogmUNet,
+    device: Device,
+    grid: GridSpec,
+}
+
+impl NetCorrector {
+    /// Wraps a network for a run on `grid` (the model is switched to inference mode and moved
+    /// to `device`).
+    pub fn new(model: DogmUNet, grid: GridSpec, device: Device) -> Self {
+        let device = device.without_autodiff();
+        let model = model.valid().to_device(&device);
+        NetCorrector {
+            model,
+            device,
+            grid,
+        }
+    }
+
+    /// Loads a checkpoint for a run on `grid` with K = `history_len` (a checkpoint trained for
+    /// another grid or K is refused with the differences listed) onto `device`.
+    pub fn from_checkpoint(
+        dir: &std::path::Path,
+        grid: GridSpec,
+        history_len: usize,
+        device: DeviceChoice,
+    ) -> Result<Self, NetError> {
+        let dev = device.device()?;
+        let LoadedCheckpoint { model, .. } = load_checkpoint_for(dir, &dev, &grid, history_len)?;
+        Ok(Self::new(model, grid, dev))
+    }
+
+    /// The network.
+    pub fn model(&self) -> &DogmUNet {
+        &self.model
+    }
+
+    /// Class probabilities for one stack (`4K × side × side` → `4 × side × side`).
+    pub fn probabilities(&self, stack: &[f32], side: usize) -> Result<Vec<f32>, NetError> {
+        let x = stacks_to_tensor(stack, 1, self.model.arch.in_channels(), side, &self.device)?;
+        tensor_to_vec(softmax(self.model.forward(x), 1), "probabilities")
+    }
+}
+
+impl Corrector for NetCorrector {
+    fn history_len(&self) -> usize {
+        self.model.arch.history_len
+    }
+
+    fn correct(
+        &mut self,
+        spec: &GridSpec,
+        stack: &[f32],
+        probs_out: &mut [f32],
+    ) -> Result<(), CorrectorError> {
+        let side = spec.side();
+        if side != self.grid.side() {
+            return Err(CorrectorError(format!(
+                "grid mismatch: the network was set up for {0}×{0} cells, the engine passes {1}×{1}",
+                self.grid.side(),
+                side
+            )));
+        }
+        if probs_out.len() != NUM_STATES * side * side {
+            return Err(CorrectorError(format!(
+                "probs_out has {} values, expected 4 × {side} × {side} = {}",
+                probs_out.len(),
+                NUM_STATES * side * side
+            )));
+        }
+        let probs = self
+            .probabilities(stack, side)
+            .map_err(|e| CorrectorError(e.to_string()))?;
+        probs_out.copy_from_slice(&probs);
+        Ok(())
+    }
+}
