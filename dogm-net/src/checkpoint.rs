@@ -347,6 +347,9 @@ pub fn save_checkpoint(
         .tempdir_in(&parent)
         .map_err(io_err(&parent))?;
     let t = tmp.path();
+    // The inference view: a training model's BatchNorm running statistics are synchronised
+    // only by `valid()`; recording the training model directly stores stale statistics.
+    let model = &model.valid();
 
     let record = t.join(RECORD_FILE);
     model
