@@ -1,3 +1,298 @@
-fn main() -> anyhow::Result<()> {
+//! `evaluator`: the paper's Tables II–IV for the baseline DOGM and, with `--checkpoint`, the
+//! hybrid (DOGM + learned corrector + Table I fusion), on the same scenes and ground truth.
+//!
+//! ```text
+//! cargo run --release -p evaluator -- [--config configs/quick.toml] [--dataroot D] [--version V]
+//!     [--split val] [--scene NAME]... [--max-scenes N] [--checkpoint DIR] [--device flex] [--out DIR]
+//! ```
+//!
+//! Prints the tables (Markdown, the paper's numbers as labelled reference rows) and writes
+//! `results.md`, `results.json`, `detections.json` (nuScenes submission format) and
+//! `config.toml` into the output directory (`[eval].out_dir` unless `--out`).
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::{Context, bail};
+use clap::Parser;
+use dogm_core::config::ConfigFile;
+use dogm_core::dataset::{DatasetConfig, NuScenes, scene_keyframes, split_scenes};
+use dogm_core::filter::{DetectedObject, DogmConfig};
+use dogm_core::grid::GridSpec;
+use dogm_net::{DeviceChoice, NetCorrector};
+use evaluator::{
+    EvalConfig, EvalSetup, GtObject, KeyframeGt, KeyframeRun, Method, PredObject, RunError,
+    SceneGt, evaluate, markdown, write_outputs,
+};
+use labeler::LabelerConfig;
+use labeler::drive::{DriveOptions, annotation_box, run_scene};
+
+/// Tables II–IV of Ronecker et al. 2024 for the baseline DOGM (and the hybrid with --checkpoint).
+#[derive(Debug, Parser)]
+#[command(name = "evaluator")]
+struct Cli {
+    /// Run config (TOML): sections [grid], [dataset], [dogm], [labeler], [eval].
+    #[arg(long, default_value = "configs/quick.toml")]
+    config: PathBuf,
+    /// Dataset root (overrides `[dataset].dataroot`).
+    #[arg(long)]
+    dataroot: Option<PathBuf>,
+    /// Dataset version folder (overrides `[dataset].version`).
+    #[arg(long)]
+    version: Option<String>,
+    /// Split to evaluate (overrides `[eval].split`).
+    #[arg(long)]
+    split: Option<String>,
+    /// Scene(s) to evaluate instead of the split (repeatable; overrides `[eval].scenes`).
+    #[arg(long = "scene")]
+    scenes: Vec<String>,
+    /// Evaluate only the first N scenes.
+    #[arg(long)]
+    max_scenes: Option<usize>,
+    /// Network checkpoint directory: also evaluate the hybrid.
+    #[arg(long)]
+    checkpoint: Option<PathBuf>,
+    /// Backend for the network: flex | ndarray | wgpu.
+    #[arg(long, default_value = "flex")]
+    device: String,
+    /// Output directory (overrides `[eval].out_dir`).
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+/// "known: a, b, …" (at most 12 names), for unknown-scene messages.
+fn known_scenes(db: &NuScenes) -> String {
+    let names = db.scene_names();
+    match names.len() {
+        0 => "the dataset has no scenes".to_owned(),
+        n if n <= 12 => format!("known: {}", names.join(", ")),
+        n => format!("known: {}, … ({n} scenes)", names[..12].join(", ")),
+    }
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    if let Err(e) = run(Cli::parse()) {
+        eprintln!("evaluator: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn pred_object(o: &DetectedObject) -> PredObject {
+    PredObject {
+        center_m: o.position_world_m,
+        velocity_mps: [
+            f64::from(o.velocity_world_mps[0]),
+            f64::from(o.velocity_world_mps[1]),
+        ],
+        score: f64::from(o.confidence),
+        class: None,
+    }
+}
+
+fn run(cli: Cli) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let file = ConfigFile::load(&cli.config).with_context(|| {
+        format!(
+            "loading config {} (pass --config FILE)",
+            cli.config.display()
+        )
+    })?;
+    let grid: GridSpec = file.section("grid")?;
+    grid.validate()
+        .with_context(|| format!("{}: section [grid]", cli.config.display()))?;
+    let mut dataset = DatasetConfig::from_config(&file)?;
+    if let Some(d) = &cli.dataroot {
+        dataset.dataroot = d.clone();
+    }
+    if let Some(v) = &cli.version {
+        dataset.version = v.clone();
+    }
+    let dogm_cfg: DogmConfig = file.section("dogm")?;
+    let params = dogm_cfg.validate()?;
+    let lab_cfg: LabelerConfig = file.section(LabelerConfig::SECTION)?;
+    lab_cfg.validate()?;
+    let mut eval_cfg: EvalConfig = file.section(EvalConfig::SECTION)?;
+    if let Some(s) = &cli.split {
+        eval_cfg.split = s.clone();
+    }
+    if !cli.scenes.is_empty() {
+        eval_cfg.scenes = cli.scenes.clone();
+    }
+    eval_cfg.validate()?;
+    let out_dir = cli
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(&eval_cfg.out_dir));
+
+    // The network first: a checkpoint that does not load fails before any long run.
+    let mut corrector = match &cli.checkpoint {
+        None => None,
+        Some(dir) => {
+            let device = DeviceChoice::ALL
+                .into_iter()
+                .find(|d| d.name() == cli.device)
+                .with_context(|| {
+                    format!(
+                        "unknown --device {:?} (known: flex, ndarray, wgpu)",
+                        cli.device
+                    )
+                })?;
+            let c = NetCorrector::from_checkpoint(dir, grid, dogm_cfg.history_len, device)
+                .with_context(|| format!("loading checkpoint {}", dir.display()))?;
+            Some(c)
+        }
+    };
+
+    if !dataset.dataroot.is_dir() {
+        bail!(
+            "dataroot {} does not exist or is not a directory (pass --dataroot, or generate the synthetic dataset with `dogm synth`)",
+            dataset.dataroot.display()
+        );
+    }
+    let db = NuScenes::load(&dataset.dataroot, &dataset.version).with_context(|| {
+        format!(
+            "loading nuScenes tables from {}/{}",
+            dataset.dataroot.display(),
+            dataset.version
+        )
+    })?;
+    let mut names = if eval_cfg.scenes.is_empty() {
+        split_scenes(&db, &eval_cfg.split)
+            .with_context(|| format!("scenes of split {:?}", eval_cfg.split))?
+    } else {
+        eval_cfg.scenes.clone()
+    };
+    for n in &names {
+        db.scene_index(n)
+            .with_context(|| format!("scene {n:?} ({})", known_scenes(&db)))?;
+    }
+    if let Some(m) = cli.max_scenes {
+        names.truncate(m);
+    }
+    if names.is_empty() {
+        bail!(
+            "no scenes to evaluate in {}/{} (split {:?})",
+            dataset.dataroot.display(),
+            dataset.version,
+            eval_cfg.split
+        );
+    }
+    let mut scenes = Vec::with_capacity(names.len());
+    for n in &names {
+        let kfs = scene_keyframes(&db, n).with_context(|| format!("keyframes of {n}"))?;
+        scenes.push(SceneGt {
+            name: n.clone(),
+            keyframes: kfs
+                .iter()
+                .map(|k| KeyframeGt {
+                    sample_token: k.token.clone(),
+                    timestamp_us: k.timestamp_us,
+                    objects: k
+                        .annotations
+                        .iter()
+                        .map(|a| {
+                            let b = annotation_box(a);
+                            GtObject {
+                                footprint: b.footprint,
+                                num_pts: Some(b.num_pts),
+                            }
+                        })
+                        .collect(),
+                })
+                .collect(),
+        });
+    }
+
+    let with_hybrid = corrector.is_some();
+    let runs_total = scenes.len() * if with_hybrid { 2 } else { 1 };
+    let bar = indicatif::ProgressBar::new(runs_total as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{prefix} {bar:30} {pos}/{len} scene runs, {msg} ({elapsed}, eta {eta})",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_prefix("evaluating");
+    let setup = EvalSetup {
+        grid,
+        eval: eval_cfg.clone(),
+        labeler: lab_cfg,
+        config_text: file.text.clone(),
+        dataset: format!(
+            "{}/{} ({})",
+            dataset.dataroot.display(),
+            dataset.version,
+            if eval_cfg.scenes.is_empty() {
+                format!("split {}", eval_cfg.split)
+            } else {
+                "selected scenes".to_owned()
+            }
+        ),
+    };
+    let cycle_cfg = dataset.cycle_config();
+    let results = evaluate(
+        &setup,
+        &scenes,
+        with_hybrid,
+        |scene, method| -> Result<_, RunError> {
+            bar.set_message(format!("{} {}", scene.name, method.name()));
+            let c: Option<&mut dyn dogm_core::corrector::Corrector> = match (method, &mut corrector)
+            {
+                (Method::Hybrid, Some(c)) => Some(c),
+                _ => None,
+            };
+            let snaps = run_scene(
+                &db,
+                &scene.name,
+                &cycle_cfg,
+                grid,
+                &params,
+                dogm_cfg.seed,
+                c,
+                DriveOptions {
+                    keep_maps: false,
+                    objects: true,
+                },
+                |_, _| {},
+            )?;
+            bar.inc(1);
+            Ok(snaps
+                .into_iter()
+                .map(|s| KeyframeRun {
+                    sample_token: s.sample_token,
+                    ego: s.ego,
+                    spec: grid,
+                    frame: s.frame,
+                    labels: s.labels,
+                    objects: s.objects.iter().map(pred_object).collect(),
+                })
+                .collect())
+        },
+    )?;
+    bar.finish_and_clear();
+
+    std::fs::create_dir_all(&out_dir)
+        .with_context(|| format!("creating output directory {}", out_dir.display()))?;
+    file.write_copy(&out_dir)?;
+    let written = write_outputs(&results, &out_dir)?;
+    println!("{}", markdown(&results));
+    println!(
+        "evaluated {} scene(s), {} keyframe(s) in {:.1} s; wrote {}",
+        results.scenes.len(),
+        results.keyframes,
+        started.elapsed().as_secs_f64(),
+        written
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
     Ok(())
 }

@@ -11,7 +11,7 @@ use dogm_core::corrector::Corrector;
 use dogm_core::dataset::{Annotation, CycleConfig, NuScenes, scene_cycles, scene_keyframes};
 use dogm_core::error::{DatasetError, FilterError};
 use dogm_core::filter::{DetectedObject, Dogm, DogmParams};
-use dogm_core::grid::{DogMap, EgoPose2, GridSpec};
+use dogm_core::grid::{DogMap, EgoPose2, GridFrame, GridSpec};
 use rand::SeedableRng;
 
 use crate::boxes::LabelBox;
@@ -53,7 +53,9 @@ pub struct KeyframeSnapshot {
     pub timestamp_us: i64,
     /// Flat ego pose of the cycle.
     pub ego: EgoPose2,
-    /// Hard labels of the DOGMap (world-aligned grid).
+    /// Frame of the map's cells (the filter's world-aligned grid).
+    pub frame: GridFrame,
+    /// Hard labels of the DOGMap.
     pub labels: Vec<u8>,
     /// The whole map, if requested.
     pub map: Option<DogMap>,
@@ -135,6 +137,7 @@ pub fn run_scene(
             continue;
         };
         let labels = map.argmax_states();
+        let frame = map.frame;
         let map_copy = opts.keep_maps.then(|| map.clone());
         let objects = if opts.objects {
             dogm.objects().map_err(filter_err(cycle.timestamp_us))?
@@ -145,6 +148,7 @@ pub fn run_scene(
             sample_token: token.clone(),
             timestamp_us: cycle.timestamp_us,
             ego: cycle.ego,
+            frame,
             labels,
             map: map_copy,
             objects,
