@@ -370,6 +370,31 @@ pub enum FilterError {
     /// Object clustering failed.
     #[error("object clustering: {0}")]
     Clustering(String),
+    /// Reading or writing a filter output file (`.npy`, PNG, GIF, JSON) failed.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// Cause.
+        #[source]
+        source: std::io::Error,
+    },
+    /// A `.npy` file has the wrong dtype or shape.
+    #[error("{path}: {message}")]
+    Npy {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong (dtype, shape, length).
+        message: String,
+    },
+    /// Encoding or decoding an image failed.
+    #[error("{path}: image: {message}")]
+    Image {
+        /// The file.
+        path: PathBuf,
+        /// The codec's message.
+        message: String,
+    },
 }
 
 /// An error reported by a [`crate::corrector::Corrector`] implementation.

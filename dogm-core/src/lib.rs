@@ -7,7 +7,8 @@
 //! - [`synth`]: a synthetic dataset written in exactly that format (the embedded default);
 //! - [`filter`]: the radar-centric DOGM (ISM → 4-state Bayes update → particle filter →
 //!   HDBSCAN objects) and the heuristic fusion with a [`corrector::Corrector`];
-//! - [`grid`]: the one owner of grid geometry ([`grid::GridSpec`]) and the [`grid::DogMap`].
+//! - [`grid`]: the one owner of grid geometry ([`grid::GridSpec`]) and the [`grid::DogMap`];
+//! - [`render`]: the one owner of grid images (PNG, GIF, panels); [`npy`]: `.npy` grids.
 
 pub mod config;
 pub mod corrector;
@@ -17,6 +18,8 @@ pub mod filter;
 pub mod grid;
 pub mod input;
 pub mod io;
+pub mod npy;
+pub mod render;
 pub mod synth;
 
 pub use error::Error;
