@@ -263,6 +263,24 @@ mod tests {
     use super::*;
     use std::path::Path;
 
+    /// The `[dataset]` section of every preset in `configs/` parses and validates.
+    #[test]
+    fn presets_have_valid_dataset_sections() -> Result<(), Box<dyn std::error::Error>> {
+        let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+        let mut n = 0;
+        for entry in std::fs::read_dir(&dir)? {
+            let path = entry?.path();
+            if path.extension().is_some_and(|e| e == "toml") {
+                let f = ConfigFile::load(&path)?;
+                assert!(f.table.contains_key("dataset"), "{}", path.display());
+                DatasetConfig::from_config(&f)?;
+                n += 1;
+            }
+        }
+        assert!(n >= 3);
+        Ok(())
+    }
+
     #[test]
     fn config_defaults_and_validation() -> Result<(), ConfigError> {
         let f = ConfigFile::parse("", Path::new("x.toml"))?;

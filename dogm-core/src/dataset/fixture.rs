@@ -148,6 +148,9 @@ struct SceneSpec {
     radars: Vec<usize>,
 }
 
+/// Category index, attribute index, visibility index and size `[w, l, h]` of an instance.
+type InstanceKind = (usize, usize, usize, [f64; 3]);
+
 /// One planned annotation: instance index, sample index, centre, yaw.
 struct AnnSpec {
     instance: usize,
@@ -377,7 +380,7 @@ pub fn write_fixture(dataroot: &Path) -> Result<FixtureInfo, DatasetError> {
 
         // Annotations: (category, attribute, visibility, size) per instance, then the boxes.
         let t = |i: usize| spec.samples_us[i] as f64 * 1e-6;
-        let (kinds, plan): (Vec<(usize, usize, usize, [f64; 3])>, Vec<AnnSpec>) = if scene_i == 0 {
+        let (kinds, plan): (Vec<InstanceKind>, Vec<AnnSpec>) = if scene_i == 0 {
             let mut plan = Vec::new();
             for i in 0..5 {
                 // I1: moving car.
