@@ -21,6 +21,7 @@ pub mod grid_metrics;
 pub mod pipeline;
 pub mod reference;
 pub mod results;
+pub mod runner;
 
 pub use config::{ClassDef, EvalConfig, PredictionClasses};
 pub use detection::{DetectionResults, GtObject, PredObject, SampleDetections, detection_metrics};

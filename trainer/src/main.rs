@@ -1,3 +1,98 @@
-fn main() -> anyhow::Result<()> {
+//! `trainer`: the project's main job — incremental 2 s → 20 s training of the state-correction
+//! network with the DOGM in the loop (paper §III-B.3).
+//!
+//! ```text
+//! cargo run --release -p trainer -- [--config configs/quick.toml] [--resume | --overwrite]
+//! ```
+//!
+//! Generates the embedded synthetic dataset on first use, then writes the run directory
+//! (`[train].out_dir`): config copy, per-stage checkpoints, `metrics.csv`, `loss.png`,
+//! `val_iou.png`, `progress.json`. Then run `cargo run --release -p evaluator` for Tables II–IV
+//! of the newest checkpoint against the baseline.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Parser;
+use dogm_core::config::ConfigFile;
+use trainer::run::{RunOptions, RunSetup, run};
+
+/// Incremental training of the DOGM state-correction network.
+#[derive(Debug, Parser)]
+#[command(name = "trainer", version, about)]
+struct Cli {
+    /// Run config (TOML).
+    #[arg(long, default_value = "configs/quick.toml")]
+    config: PathBuf,
+    /// Continue the run in `[train].out_dir` from its last completed stage.
+    #[arg(long, conflicts_with = "overwrite")]
+    resume: bool,
+    /// Delete an existing run directory and start over.
+    #[arg(long)]
+    overwrite: bool,
+    /// Hide progress bars.
+    #[arg(long)]
+    quiet: bool,
+    /// Stop after this many optimisation steps (to test --resume).
+    #[arg(long, hide = true)]
+    interrupt_after_steps: Option<u64>,
+}
+
+fn main() {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    if let Err(e) = main_inner(Cli::parse()) {
+        eprintln!("trainer: error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn main_inner(cli: Cli) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let file = ConfigFile::load(&cli.config)
+        .with_context(|| format!("loading config {} (pass --config FILE)", cli.config.display()))?;
+    let setup = RunSetup::from_file(file)
+        .with_context(|| format!("config {}", cli.config.display()))?;
+    let opts = RunOptions {
+        resume: cli.resume,
+        overwrite: cli.overwrite,
+        interrupt_after_steps: cli.interrupt_after_steps,
+        progress: !cli.quiet,
+    };
+    let summary = run(&setup, &opts)?;
+    println!("| stage | segment (s) | samples | loss | IoU free | IoU static | IoU dynamic | mIoU | dyn mAP | baseline IoU dyn | baseline dyn mAP | s (data+train+val) |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
+    let f = |v: Option<f64>| v.map_or_else(|| "n/a".to_owned(), |v| format!("{:.1}", 100.0 * v));
+    for s in &summary.progress.stages {
+        println!(
+            "| {} | {} | {} | {:.4} | {} | {} | {} | {} | {:.1} | {} | {:.1} | {:.0}+{:.0}+{:.0} |",
+            s.stage,
+            s.segment_s,
+            s.buffer_samples,
+            s.train_loss,
+            f(s.val_iou[0]),
+            f(s.val_iou[1]),
+            f(s.val_iou[2]),
+            f(s.val_iou[3]),
+            100.0 * s.val_dynamic_map,
+            f(s.baseline_iou[2]),
+            100.0 * s.baseline_dynamic_map,
+            s.seconds[0],
+            s.seconds[1],
+            s.seconds[2]
+        );
+    }
+    println!(
+        "trained {} stage(s) in {:.1} min; run directory {}; next: cargo run --release -p evaluator",
+        summary.progress.stages.len(),
+        started.elapsed().as_secs_f64() / 60.0,
+        summary.out_dir.display()
+    );
     Ok(())
 }
