@@ -88,7 +88,7 @@ fn scene(n_cycles: usize, seed: u64) -> Vec<CycleInput> {
             let s = view.sensor_world_m;
             let (sb, cb) = view.yaw_world_rad.sin_cos();
             let mut n = 0;
-            let mut push = |p: [f64; 2], v: [f64; 2], dets: &mut Vec<Detection>| {
+            let push = |p: [f64; 2], v: [f64; 2], dets: &mut Vec<Detection>| {
                 let (dx, dy) = (p[0] - s[0], p[1] - s[1]);
                 let r = dx.hypot(dy).max(1e-3);
                 dets.push(Detection {

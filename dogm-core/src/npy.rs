@@ -38,7 +38,10 @@ fn write_array<T: npyz::AutoSerialize + Copy>(
     if expected != data.len() as u64 {
         return Err(npy_err(
             path,
-            format!("shape {shape:?} needs {expected} values, got {}", data.len()),
+            format!(
+                "shape {shape:?} needs {expected} values, got {}",
+                data.len()
+            ),
         ));
     }
     let mut bytes = Vec::with_capacity(128 + std::mem::size_of_val(data));
@@ -49,7 +52,8 @@ fn write_array<T: npyz::AutoSerialize + Copy>(
             .writer(&mut bytes)
             .begin_nd()
             .map_err(|e| io_err(path, e))?;
-        w.extend(data.iter().copied()).map_err(|e| io_err(path, e))?;
+        w.extend(data.iter().copied())
+            .map_err(|e| io_err(path, e))?;
         w.finish().map_err(|e| io_err(path, e))?;
     }
     crate::io::write_atomic(path, &bytes).map_err(|e| io_err(path, e))
@@ -80,7 +84,10 @@ pub fn read_chw_f32(path: &Path) -> Result<([usize; 3], Vec<f32>), FilterError> 
     let (shape, data) = read_array::<f32>(path)?;
     match shape[..] {
         [c, h, w] => Ok(([c, h, w], data)),
-        _ => Err(npy_err(path, format!("expected a 3-D array, got shape {shape:?}"))),
+        _ => Err(npy_err(
+            path,
+            format!("expected a 3-D array, got shape {shape:?}"),
+        )),
     }
 }
 
@@ -95,7 +102,10 @@ pub fn read_hw_u8(path: &Path) -> Result<([usize; 2], Vec<u8>), FilterError> {
     let (shape, data) = read_array::<u8>(path)?;
     match shape[..] {
         [h, w] => Ok(([h, w], data)),
-        _ => Err(npy_err(path, format!("expected a 2-D array, got shape {shape:?}"))),
+        _ => Err(npy_err(
+            path,
+            format!("expected a 2-D array, got shape {shape:?}"),
+        )),
     }
 }
 
@@ -127,7 +137,13 @@ mod tests {
     fn dogmap_roundtrip_and_layout() -> Result<(), Box<dyn std::error::Error>> {
         let dir = tempfile::tempdir()?;
         let spec = GridSpec::new(3.0, 1.0)?;
-        let mut m = DogMap::filled(spec, GridFrame::World { origin_cell: [0, 0] }, [0.25; 4]);
+        let mut m = DogMap::filled(
+            spec,
+            GridFrame::World {
+                origin_cell: [0, 0],
+            },
+            [0.25; 4],
+        );
         m.set_probs(spec.index(2, 1), [0.1, 0.2, 0.3, 0.4]);
         let p = dir.path().join("m.npy");
         write_dogmap(&p, &m)?;
@@ -138,7 +154,10 @@ mod tests {
         // The header says float32, shape (4, 3, 3).
         let raw = std::fs::read(&p)?;
         let head = String::from_utf8_lossy(&raw[..80]);
-        assert!(head.contains("'<f4'") && head.contains("(4, 3, 3"), "{head}");
+        assert!(
+            head.contains("'<f4'") && head.contains("(4, 3, 3"),
+            "{head}"
+        );
         assert!(read_dogmap_planes(&p, &GridSpec::new(4.0, 1.0)?).is_err());
         Ok(())
     }

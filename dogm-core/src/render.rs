@@ -132,7 +132,8 @@ pub fn render_labels(
     let mut img = RgbImage::new(px, px);
     for iy in 0..side {
         for ix in 0..side {
-            let s = CellState::from_index(labels[ix + side * iy] as usize).unwrap_or(CellState::Unknown);
+            let s = CellState::from_index(labels[ix + side * iy] as usize)
+                .unwrap_or(CellState::Unknown);
             let color = opts.palette.color(s);
             let (x0, y0) = orientation.pixel(side, scale, ix as f32, iy as f32);
             let (x1, y1) = orientation.pixel(side, scale, (ix + 1) as f32, (iy + 1) as f32);
@@ -198,14 +199,12 @@ pub fn render_map(map: &DogMap, opts: &RenderOptions) -> RgbImage {
             }
         }
     }
-    if opts.draw_ego {
-        if let GridFrame::Ego { .. } = map.frame {
-            let c = (side as f32) * 0.5;
-            let (x, y) = o.pixel(side, scale, c, c);
-            let w = Rgb([255, 255, 255]);
-            draw_line(&mut img, (x - 3.0, y), (x + 3.0, y), w);
-            draw_line(&mut img, (x, y - 3.0), (x, y + 3.0), w);
-        }
+    if opts.draw_ego && matches!(map.frame, GridFrame::Ego { .. }) {
+        let c = (side as f32) * 0.5;
+        let (x, y) = o.pixel(side, scale, c, c);
+        let w = Rgb([255, 255, 255]);
+        draw_line(&mut img, (x - 3.0, y), (x + 3.0, y), w);
+        draw_line(&mut img, (x, y - 3.0), (x, y + 3.0), w);
     }
     img
 }
@@ -300,7 +299,11 @@ pub fn draw_line(img: &mut RgbImage, a: (f32, f32), b: (f32, f32), c: Rgb<u8>) {
 pub fn draw_text(img: &mut RgbImage, x: i64, y: i64, text: &str, color: [u8; 3], scale: u32) {
     let s = i64::from(scale.max(1));
     for (k, ch) in text.chars().enumerate() {
-        let code = if ch.is_ascii() { ch as usize } else { '?' as usize };
+        let code = if ch.is_ascii() {
+            ch as usize
+        } else {
+            '?' as usize
+        };
         let glyph = font8x8::legacy::BASIC_LEGACY[code];
         let ox = x + k as i64 * 8 * s;
         for (row, bits) in glyph.iter().enumerate() {
@@ -321,12 +324,20 @@ pub fn draw_text(img: &mut RgbImage, x: i64, y: i64, text: &str, color: [u8; 3],
 pub fn compose_panels(panels: &[(&str, &RgbImage)]) -> RgbImage {
     let gap = 6u32;
     let label_h = 20u32;
-    let w: u32 = panels.iter().map(|(_, i)| i.width()).sum::<u32>() + gap * (panels.len() as u32 + 1);
+    let w: u32 =
+        panels.iter().map(|(_, i)| i.width()).sum::<u32>() + gap * (panels.len() as u32 + 1);
     let h = panels.iter().map(|(_, i)| i.height()).max().unwrap_or(0) + label_h + 2 * gap;
     let mut out = RgbImage::from_pixel(w.max(1), h.max(1), Rgb([24, 24, 24]));
     let mut x = gap;
     for (label, img) in panels {
-        draw_text(&mut out, i64::from(x), i64::from(gap), label, [235, 235, 235], 2);
+        draw_text(
+            &mut out,
+            i64::from(x),
+            i64::from(gap),
+            label,
+            [235, 235, 235],
+            2,
+        );
         image::imageops::replace(&mut out, *img, i64::from(x), i64::from(gap + label_h));
         x += img.width() + gap;
     }
@@ -343,7 +354,14 @@ pub fn legend(palette: Palette) -> RgbImage {
                 img.put_pixel(x, y, palette.color(s));
             }
         }
-        draw_text(&mut img, i64::from(x0 + 26), 8, s.name(), [235, 235, 235], 1);
+        draw_text(
+            &mut img,
+            i64::from(x0 + 26),
+            8,
+            s.name(),
+            [235, 235, 235],
+            1,
+        );
     }
     img
 }
@@ -370,7 +388,12 @@ pub fn save_gif(path: &Path, frames: &[RgbImage], delay_ms: u32) -> Result<(), F
         message: e.to_string(),
     };
     let w = frames.iter().map(RgbImage::width).max().unwrap_or(1).max(1);
-    let h = frames.iter().map(RgbImage::height).max().unwrap_or(1).max(1);
+    let h = frames
+        .iter()
+        .map(RgbImage::height)
+        .max()
+        .unwrap_or(1)
+        .max(1);
     let mut bytes = Vec::new();
     {
         let mut enc = GifEncoder::new_with_speed(&mut bytes, 30);
@@ -407,13 +430,24 @@ mod tests {
             ..Default::default()
         };
         let img = render_map(&m, &opts);
-        assert_eq!(img.get_pixel(3, 0), &Palette::Paper.color(CellState::Static));
-        assert_eq!(img.get_pixel(0, 3), &Palette::Paper.color(CellState::Unknown));
+        assert_eq!(
+            img.get_pixel(3, 0),
+            &Palette::Paper.color(CellState::Static)
+        );
+        assert_eq!(
+            img.get_pixel(0, 3),
+            &Palette::Paper.color(CellState::Unknown)
+        );
         // World frame: cell (3, 0) = east, south → bottom-right.
         let mut w = m.clone();
-        w.frame = GridFrame::World { origin_cell: [0, 0] };
+        w.frame = GridFrame::World {
+            origin_cell: [0, 0],
+        };
         let img = render_map(&w, &opts);
-        assert_eq!(img.get_pixel(3, 3), &Palette::Paper.color(CellState::Static));
+        assert_eq!(
+            img.get_pixel(3, 3),
+            &Palette::Paper.color(CellState::Static)
+        );
         Ok(())
     }
 

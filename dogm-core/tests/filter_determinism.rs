@@ -34,7 +34,11 @@ fn scene_cycle(k: i64) -> dogm_core::input::CycleInput {
                 start[1] + v[1] * k as f64 * dt + 0.2 * ((k + i as i64 + j) % 3) as f64,
             ];
             let view = if i == 2 { 1 } else { 0 };
-            let s = if view == 0 { front.sensor_world_m } else { left.sensor_world_m };
+            let s = if view == 0 {
+                front.sensor_world_m
+            } else {
+                left.sensor_world_m
+            };
             dets.push(det(p, s, *v, view));
         }
     }
@@ -52,7 +56,9 @@ fn scene_cycle(k: i64) -> dogm_core::input::CycleInput {
 }
 
 fn run(threads: usize) -> Result<Dogm, Box<dyn std::error::Error + Send + Sync>> {
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build()?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
     pool.install(|| {
         let spec = GridSpec {
             extent_m: 51.2,
@@ -79,11 +85,27 @@ fn one_and_two_threads_agree_bit_for_bit() -> Result<(), Box<dyn std::error::Err
     let b = run(2)?;
     let (ma, mb) = (a.map(), b.map());
     assert_eq!(ma.frame, mb.frame);
-    assert_eq!(bits(&ma.planes), bits(&mb.planes), "probability planes differ");
-    assert_eq!(bits(&ma.vel_mean_mps), bits(&mb.vel_mean_mps), "velocity means differ");
-    assert_eq!(bits(&ma.vel_cov), bits(&mb.vel_cov), "velocity covariances differ");
+    assert_eq!(
+        bits(&ma.planes),
+        bits(&mb.planes),
+        "probability planes differ"
+    );
+    assert_eq!(
+        bits(&ma.vel_mean_mps),
+        bits(&mb.vel_mean_mps),
+        "velocity means differ"
+    );
+    assert_eq!(
+        bits(&ma.vel_cov),
+        bits(&mb.vel_cov),
+        "velocity covariances differ"
+    );
     let (pa, pb) = (a.particles(), b.particles());
-    assert!(pa.len() > 3 * 4096, "too few particles ({}) to exercise chunking", pa.len());
+    assert!(
+        pa.len() > 3 * 4096,
+        "too few particles ({}) to exercise chunking",
+        pa.len()
+    );
     assert_eq!(pa.anchor_world_m, pb.anchor_world_m);
     assert_eq!(bits(&pa.x_m), bits(&pb.x_m));
     assert_eq!(bits(&pa.y_m), bits(&pb.y_m));
@@ -95,20 +117,22 @@ fn one_and_two_threads_agree_bit_for_bit() -> Result<(), Box<dyn std::error::Err
     assert_eq!(pa.associated, pb.associated);
     // A different seed does change the particles (the test could fail).
     let pool = rayon::ThreadPoolBuilder::new().num_threads(1).build()?;
-    let c = pool.install(|| -> Result<Dogm, Box<dyn std::error::Error + Send + Sync>> {
-        let spec = GridSpec {
-            extent_m: 51.2,
-            resolution_m: 0.4,
-        };
-        let mut cfg = DogmConfig::default();
-        cfg.particles.min_particles = 20_000;
-        let mut dogm = Dogm::new(spec, cfg.validate()?)?;
-        let mut r = rng(100);
-        for k in 0..25 {
-            dogm.step(&scene_cycle(k), &mut r, None)?;
-        }
-        Ok(dogm)
-    })?;
+    let c = pool.install(
+        || -> Result<Dogm, Box<dyn std::error::Error + Send + Sync>> {
+            let spec = GridSpec {
+                extent_m: 51.2,
+                resolution_m: 0.4,
+            };
+            let mut cfg = DogmConfig::default();
+            cfg.particles.min_particles = 20_000;
+            let mut dogm = Dogm::new(spec, cfg.validate()?)?;
+            let mut r = rng(100);
+            for k in 0..25 {
+                dogm.step(&scene_cycle(k), &mut r, None)?;
+            }
+            Ok(dogm)
+        },
+    )?;
     assert_ne!(bits(&pa.x_m), bits(&c.particles().x_m));
     Ok(())
 }

@@ -83,14 +83,34 @@ fn table_cells_spelled_out() {
     let rows: [(CellState, [CellState; 4], [CellState; 4]); 4] = [
         // s_G, result for s_N = U F S D when (near & confident), when (far & unsure)
         (Unknown, [Unknown; 4], [Unknown; 4]),
-        (Free, [Free, Free, Static, Dynamic], [Free, Free, Free, Free]),
-        (Static, [Static, Static, Static, Dynamic], [Static, Static, Static, Static]),
-        (Dynamic, [Dynamic, Dynamic, Static, Dynamic], [Dynamic, Dynamic, Dynamic, Dynamic]),
+        (
+            Free,
+            [Free, Free, Static, Dynamic],
+            [Free, Free, Free, Free],
+        ),
+        (
+            Static,
+            [Static, Static, Static, Dynamic],
+            [Static, Static, Static, Static],
+        ),
+        (
+            Dynamic,
+            [Dynamic, Dynamic, Static, Dynamic],
+            [Dynamic, Dynamic, Dynamic, Dynamic],
+        ),
     ];
     for (g, yes, no) in rows {
         for (i, n) in CellState::ALL.into_iter().enumerate() {
-            assert_eq!(fuse_cell(g, n, conf, near, &p), yes[i], "{g:?}/{n:?} near+conf");
-            assert_eq!(fuse_cell(g, n, unsure, far, &p), no[i], "{g:?}/{n:?} far+unsure");
+            assert_eq!(
+                fuse_cell(g, n, conf, near, &p),
+                yes[i],
+                "{g:?}/{n:?} near+conf"
+            );
+            assert_eq!(
+                fuse_cell(g, n, unsure, far, &p),
+                no[i],
+                "{g:?}/{n:?} far+unsure"
+            );
         }
     }
     // The literal table flips NEAR.
@@ -103,7 +123,8 @@ fn table_cells_spelled_out() {
 }
 
 #[test]
-fn grid_fusion_and_write_back_agree_with_the_cell_rule() -> Result<(), dogm_core::error::FilterError> {
+fn grid_fusion_and_write_back_agree_with_the_cell_rule() -> Result<(), dogm_core::error::FilterError>
+{
     // 16 cells, one per (s_G, s_N) pair; all near, all confident.
     let n = 16;
     let hi = 0.85;
@@ -130,7 +151,12 @@ fn grid_fusion_and_write_back_agree_with_the_cell_rule() -> Result<(), dogm_core
         let s = CellState::ALL[c % 4];
         let f = fuse_cell(g, s, hi, 0.1, &p);
         assert_eq!(fused[c], f as u8);
-        let after = argmax_state([planes[c], planes[n + c], planes[2 * n + c], planes[3 * n + c]]);
+        let after = argmax_state([
+            planes[c],
+            planes[n + c],
+            planes[2 * n + c],
+            planes[3 * n + c],
+        ]);
         assert_eq!(after, f, "cell {c}: written back {after:?}, fused {f:?}");
         assert_eq!(newly[c], f == CellState::Dynamic && g != CellState::Dynamic);
         let sum: f32 = (0..4).map(|k| planes[k * n + c]).sum();
@@ -139,7 +165,11 @@ fn grid_fusion_and_write_back_agree_with_the_cell_rule() -> Result<(), dogm_core
             want_changed += 1;
         } else {
             for k in 0..4 {
-                assert_eq!(planes[k * n + c], dogm[k * n + c], "unchanged cell {c} was modified");
+                assert_eq!(
+                    planes[k * n + c],
+                    dogm[k * n + c],
+                    "unchanged cell {c} was modified"
+                );
             }
         }
     }

@@ -14,8 +14,10 @@ use rand_distr::StandardNormal;
 use rand_pcg::Pcg64Mcg;
 
 fn tiny_config() -> DogmConfig {
-    let mut cfg = DogmConfig::default();
-    cfg.history_len = 2;
+    let mut cfg = DogmConfig {
+        history_len: 2,
+        ..Default::default()
+    };
     cfg.particles.min_particles = 200;
     cfg.particles.max_particles = 3000;
     cfg
@@ -35,13 +37,27 @@ impl Corrector for RandomCorrector {
     fn history_len(&self) -> usize {
         2
     }
-    fn correct(&mut self, spec: &GridSpec, stack: &[f32], out: &mut [f32]) -> Result<(), CorrectorError> {
+    fn correct(
+        &mut self,
+        spec: &GridSpec,
+        stack: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), CorrectorError> {
         let n = spec.cells();
         if stack.len() != 8 * n || out.len() != 4 * n {
-            return Err(CorrectorError(format!("bad shapes {} {}", stack.len(), out.len())));
+            return Err(CorrectorError(format!(
+                "bad shapes {} {}",
+                stack.len(),
+                out.len()
+            )));
         }
         for c in 0..n {
-            let v: [f32; 4] = [self.0.random(), self.0.random(), self.0.random(), self.0.random()];
+            let v: [f32; 4] = [
+                self.0.random(),
+                self.0.random(),
+                self.0.random(),
+                self.0.random(),
+            ];
             let s: f32 = v.iter().sum::<f32>().max(1e-6);
             for k in 0..4 {
                 out[k * n + c] = v[k] / s;
@@ -56,7 +72,10 @@ fn check_map(map: &DogMap, p_min: f32, p_max: f32, at: usize) {
     for c in 0..n {
         let p = map.probs(c);
         let s: f32 = p.iter().sum();
-        assert!((s - 1.0).abs() <= 1e-5, "cycle {at}, cell {c}: sum {s} ({p:?})");
+        assert!(
+            (s - 1.0).abs() <= 1e-5,
+            "cycle {at}, cell {c}: sum {s} ({p:?})"
+        );
         for v in p {
             assert!(
                 v.is_finite() && v >= p_min - 1e-6 && v <= p_max + 1e-6,
@@ -64,7 +83,12 @@ fn check_map(map: &DogMap, p_min: f32, p_max: f32, at: usize) {
             );
         }
     }
-    assert!(map.vel_mean_mps.iter().chain(&map.vel_cov).all(|v| v.is_finite()));
+    assert!(
+        map.vel_mean_mps
+            .iter()
+            .chain(&map.vel_cov)
+            .all(|v| v.is_finite())
+    );
 }
 
 fn random_cycle(rng: &mut Pcg64Mcg, t_us: &mut i64, ego: &mut EgoPose2) -> CycleInput {
@@ -82,14 +106,23 @@ fn random_cycle(rng: &mut Pcg64Mcg, t_us: &mut i64, ego: &mut EgoPose2) -> Cycle
     ego.yaw_rad += 0.2 * rng.sample::<f64, _>(StandardNormal);
     let n_radars = rng.random_range(1..=3);
     let radars: Vec<RadarView> = (0..n_radars)
-        .map(|i| radar_at(ego, [rng.random_range(-1.0..1.0), 0.0], rng.random_range(-3.2..3.2), i as u8, *t_us))
+        .map(|i| {
+            radar_at(
+                ego,
+                [rng.random_range(-1.0..1.0), 0.0],
+                rng.random_range(-3.2..3.2),
+                i as u8,
+                *t_us,
+            )
+        })
         .collect();
     let n_det = rng.random_range(0..16);
     let detections = (0..n_det)
         .map(|_| {
             let view = rng.random_range(0..n_radars);
             Detection {
-                pos_world_m: ego.world_from_ego(rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0)),
+                pos_world_m: ego
+                    .world_from_ego(rng.random_range(-6.0..6.0), rng.random_range(-6.0..6.0)),
                 view: view as u16,
                 range_rate_mps: rng.random_range(-15.0..15.0),
                 rcs_dbsm: 0.0,
@@ -138,7 +171,10 @@ fn ten_thousand_random_cycles_keep_valid_probabilities() -> TestResult {
         }
     }
     check_map(dogm.map(), p_min, p_max, 10_000);
-    assert!(max_particles > 0, "the random scene never produced a dynamic cell");
+    assert!(
+        max_particles > 0,
+        "the random scene never produced a dynamic cell"
+    );
     Ok(())
 }
 

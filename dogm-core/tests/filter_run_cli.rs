@@ -16,13 +16,20 @@ fn dogm_run_writes_grids_images_objects_gif_and_config() -> TestResult {
     let status = Command::new(env!("CARGO_BIN_EXE_dogm"))
         .args(["run", "--dataroot"])
         .arg(&root)
-        .args(["--version", FIXTURE_VERSION, "--scene", "scene-0061", "--out"])
+        .args([
+            "--version",
+            FIXTURE_VERSION,
+            "--scene",
+            "scene-0061",
+            "--out",
+        ])
         .arg(&out)
         .args(["--config", config])
         .status()?;
     assert!(status.success(), "dogm run failed: {status}");
     // One set of files per keyframe (the fixture's scene-0061 has 5 samples).
-    let index: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("keyframes.json"))?)?;
+    let index: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(out.join("keyframes.json"))?)?;
     let entries = index.as_array().ok_or("keyframes.json is not an array")?;
     assert_eq!(entries.len(), 5);
     let spec = dogm_core::grid::GridSpec::new(25.6, 0.4)?;
@@ -36,12 +43,16 @@ fn dogm_run_writes_grids_images_objects_gif_and_config() -> TestResult {
         }
         let png = image::open(out.join(e["png"].as_str().ok_or("png path")?))?;
         assert!(png.width() >= 64);
-        let objs: serde_json::Value =
-            serde_json::from_slice(&std::fs::read(out.join(e["objects"].as_str().ok_or("objects path")?))?)?;
+        let objs: serde_json::Value = serde_json::from_slice(&std::fs::read(
+            out.join(e["objects"].as_str().ok_or("objects path")?),
+        )?)?;
         assert!(objs["objects"].is_array());
     }
     assert_eq!(&std::fs::read(out.join("scene.gif"))?[..6], b"GIF89a");
-    assert_eq!(std::fs::read_to_string(out.join("config.toml"))?, std::fs::read_to_string(config)?);
+    assert_eq!(
+        std::fs::read_to_string(out.join("config.toml"))?,
+        std::fs::read_to_string(config)?
+    );
     let run: serde_json::Value = serde_json::from_slice(&std::fs::read(out.join("run.json"))?)?;
     assert!(run["cycles"].as_u64().is_some_and(|c| c > 5));
     Ok(())
@@ -55,7 +66,13 @@ fn dogm_run_names_the_missing_scene() -> TestResult {
     let output = Command::new(env!("CARGO_BIN_EXE_dogm"))
         .args(["run", "--dataroot"])
         .arg(&root)
-        .args(["--version", FIXTURE_VERSION, "--scene", "scene-9999", "--out"])
+        .args([
+            "--version",
+            FIXTURE_VERSION,
+            "--scene",
+            "scene-9999",
+            "--out",
+        ])
         .arg(dir.path().join("out"))
         .output()?;
     assert!(!output.status.success());

@@ -72,7 +72,10 @@ fn radial_car_becomes_dynamic_and_particles_learn_its_velocity() -> TestResult {
          ({:.3}, {:.3}) m/s, error {err:.3} m/s over {n} particles",
         mean[0], mean[1]
     );
-    assert!(err <= 0.5, "mean particle velocity {mean:?}, error {err:.3} m/s ({n} particles)");
+    assert!(
+        err <= 0.5,
+        "mean particle velocity {mean:?}, error {err:.3} m/s ({n} particles)"
+    );
     // And the car is reported as one moving object.
     let objs = dogm.objects()?;
     let car = objs
@@ -95,7 +98,11 @@ fn wall_stays_static() -> TestResult {
         let map = dogm.step(&front_cycle(k, ego, &wall), &mut rng, None)?;
         for (p, _) in &wall {
             let s = state_at(map, *p).ok_or("wall outside grid")?;
-            assert_ne!(s, CellState::Dynamic, "cycle {k}: wall point {p:?} is dynamic");
+            assert_ne!(
+                s,
+                CellState::Dynamic,
+                "cycle {k}: wall point {p:?} is dynamic"
+            );
             if k >= 2 {
                 assert_eq!(s, CellState::Static, "cycle {k}: wall point {p:?} is {s:?}");
             }
@@ -110,7 +117,8 @@ fn wall_stays_static() -> TestResult {
 fn in_default_fov(p: [f64; 2], s: [f64; 2], yaw: f64) -> bool {
     let (dx, dy) = (p[0] - s[0], p[1] - s[1]);
     let r = dx.hypot(dy);
-    let bearing = (dy.atan2(dx) - yaw + std::f64::consts::PI).rem_euclid(2.0 * std::f64::consts::PI)
+    let bearing = (dy.atan2(dx) - yaw + std::f64::consts::PI)
+        .rem_euclid(2.0 * std::f64::consts::PI)
         - std::f64::consts::PI;
     let b = bearing.abs().to_degrees();
     // Default sectors: 9°/250 m, 45°/70 m, 60°/20 m; a margin of a cell for bin rounding.
@@ -152,7 +160,11 @@ fn free_space_only_inside_fov_and_unobserved_cells_stay_unknown() -> TestResult 
                 .any(|r| in_default_fov(p, r.sensor_world_m, r.yaw_world_rad));
             let s = map.state(c);
             if !inside {
-                assert_eq!(s, CellState::Unknown, "cycle {k}: cell at {p:?} outside every FOV is {s:?}");
+                assert_eq!(
+                    s,
+                    CellState::Unknown,
+                    "cycle {k}: cell at {p:?} outside every FOV is {s:?}"
+                );
                 assert!(
                     !dogm.measurement().has_evidence(c),
                     "cycle {k}: evidence outside every FOV at {p:?}"
@@ -181,7 +193,11 @@ fn tangential_pedestrian_is_classified_static() -> TestResult {
         last = [8.0, y];
         let map = dogm.step(&front_cycle(k, ego, &[(last, v)]), &mut rng, None)?;
         for (c, p) in cell_centers(map) {
-            assert_ne!(map.state(c), CellState::Dynamic, "cycle {k}: dynamic cell at {p:?}");
+            assert_ne!(
+                map.state(c),
+                CellState::Dynamic,
+                "cycle {k}: dynamic cell at {p:?}"
+            );
         }
     }
     let s = state_at(dogm.map(), last).ok_or("pedestrian outside grid")?;
@@ -212,7 +228,11 @@ fn moving_ego_keeps_a_static_wall_in_place() -> TestResult {
         assert_eq!(origin_cell, map.spec.origin_cell_for(ego.x_m, ego.y_m));
         if k >= 3 {
             for (p, _) in &wall {
-                assert_eq!(state_at(map, *p), Some(CellState::Static), "cycle {k} at {p:?}");
+                assert_eq!(
+                    state_at(map, *p),
+                    Some(CellState::Static),
+                    "cycle {k} at {p:?}"
+                );
             }
         }
     }

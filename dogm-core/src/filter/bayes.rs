@@ -104,7 +104,11 @@ mod tests {
             let row_sum: f32 = t[i].iter().sum();
             assert!((row_sum - 1.0).abs() < 1e-6);
             for j in 0..4 {
-                assert!((t[i][j] - want[i][j]).abs() < 1.5e-3, "T[{i}][{j}] = {}", t[i][j]);
+                assert!(
+                    (t[i][j] - want[i][j]).abs() < 1.5e-3,
+                    "T[{i}][{j}] = {}",
+                    t[i][j]
+                );
             }
         }
         Ok(())
@@ -136,10 +140,16 @@ mod tests {
             let q = clamp_normalise(p, 0.01, 0.97, fb);
             let s: f32 = q.iter().sum();
             assert!((s - 1.0).abs() < 1e-6, "{p:?} -> {q:?}");
-            assert!(q.iter().all(|v| (0.01 - 1e-7..=0.97 + 1e-7).contains(v)), "{p:?} -> {q:?}");
+            assert!(
+                q.iter().all(|v| (0.01 - 1e-7..=0.97 + 1e-7).contains(v)),
+                "{p:?} -> {q:?}"
+            );
         }
         assert_eq!(clamp_normalise([0.0; 4], 0.01, 0.97, fb), fb);
-        assert_eq!(clamp_normalise([f32::NAN, 0.0, 0.0, 0.0], 0.01, 0.97, fb), fb);
+        assert_eq!(
+            clamp_normalise([f32::NAN, 0.0, 0.0, 0.0], 0.01, 0.97, fb),
+            fb
+        );
     }
 
     #[test]

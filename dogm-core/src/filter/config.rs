@@ -42,7 +42,10 @@ fn check_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
     } else {
-        Err(invalid(key, format!("must be finite and in [{lo}, {hi}], got {v}")))
+        Err(invalid(
+            key,
+            format!("must be finite and in [{lo}, {hi}], got {v}"),
+        ))
     }
 }
 
@@ -50,7 +53,10 @@ fn check_positive(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(invalid(key, format!("must be positive and finite, got {v}")))
+        Err(invalid(
+            key,
+            format!("must be positive and finite, got {v}"),
+        ))
     }
 }
 
@@ -550,13 +556,21 @@ impl IsmConfig {
         check_range("ism.f_max", self.f_max, 0.0, 0.99)?;
         check_range("ism.f_far", self.f_far, 0.0, self.f_max)?;
         check_range("ism.free_range_sigmas", self.free_range_sigmas, 0.0, 10.0)?;
-        check_range("ism.free_azimuth_sigmas", self.free_azimuth_sigmas, 0.0, 10.0)?;
+        check_range(
+            "ism.free_azimuth_sigmas",
+            self.free_azimuth_sigmas,
+            0.0,
+            10.0,
+        )?;
         check_range("ism.epsilon_l", self.epsilon_l, 1e-6, 0.25)?;
         check_range("ism.azimuth_bin_deg", self.azimuth_bin_deg, 1e-3, 1.0)?;
         if self.fov.is_empty() || self.fov.len() > MAX_FOV_SECTORS {
             return Err(invalid(
                 "ism.fov",
-                format!("needs 1..={MAX_FOV_SECTORS} sectors, got {}", self.fov.len()),
+                format!(
+                    "needs 1..={MAX_FOV_SECTORS} sectors, got {}",
+                    self.fov.len()
+                ),
             ));
         }
         let mut fov = Vec::with_capacity(self.fov.len());
@@ -608,7 +622,10 @@ impl BayesConfig {
             check_range(&format!("bayes.prior[{i}]"), *p, self.p_min, self.p_max)?;
         }
         if (sum - 1.0).abs() > 1e-6 {
-            return Err(invalid("bayes.prior", format!("must sum to 1, sums to {sum}")));
+            return Err(invalid(
+                "bayes.prior",
+                format!("must sum to 1, sums to {sum}"),
+            ));
         }
         let mut q = Matrix4::zeros();
         for (i, row) in self.rates_per_s.iter().enumerate() {
@@ -619,7 +636,10 @@ impl BayesConfig {
                     return Err(invalid(&key, "must be finite"));
                 }
                 if i != j && *v < 0.0 {
-                    return Err(invalid(&key, format!("off-diagonal rate must be ≥ 0, got {v}")));
+                    return Err(invalid(
+                        &key,
+                        format!("off-diagonal rate must be ≥ 0, got {v}"),
+                    ));
                 }
                 row_sum += v;
                 q[(i, j)] = *v;
@@ -665,11 +685,26 @@ impl ParticleConfig {
         check_range("particles.p_survive", self.p_survive, 0.0, 1.0)?;
         check_range("particles.p_birth", self.p_birth, 1e-6, 1.0)?;
         check_range("particles.p_keep", self.p_keep, 0.0, 1.0)?;
-        check_range("particles.sigma_process_pos_m", self.sigma_process_pos_m, 0.0, 100.0)?;
-        check_range("particles.sigma_process_vel_mps", self.sigma_process_vel_mps, 0.0, 100.0)?;
+        check_range(
+            "particles.sigma_process_pos_m",
+            self.sigma_process_pos_m,
+            0.0,
+            100.0,
+        )?;
+        check_range(
+            "particles.sigma_process_vel_mps",
+            self.sigma_process_vel_mps,
+            0.0,
+            100.0,
+        )?;
         check_positive("particles.sigma_range_rate_mps", self.sigma_range_rate_mps)?;
         check_range("particles.g_min", self.g_min, 0.0, 1.0)?;
-        check_range("particles.sigma_birth_radial_mps", self.sigma_birth_radial_mps, 0.0, 100.0)?;
+        check_range(
+            "particles.sigma_birth_radial_mps",
+            self.sigma_birth_radial_mps,
+            0.0,
+            100.0,
+        )?;
         check_range(
             "particles.sigma_birth_tangential_mps",
             self.sigma_birth_tangential_mps,
@@ -723,7 +758,10 @@ impl ObjectConfig {
         if self.max_samples < 2 || self.max_samples > 50_000 {
             return Err(invalid(
                 "objects.max_samples",
-                format!("must be in 2..=50000 (HDBSCAN is quadratic), got {}", self.max_samples),
+                format!(
+                    "must be in 2..=50000 (HDBSCAN is quadratic), got {}",
+                    self.max_samples
+                ),
             ));
         }
         if self.min_cluster_size < 2 {
@@ -733,11 +771,21 @@ impl ObjectConfig {
             return Err(invalid("objects.min_samples", "must be ≥ 1"));
         }
         check_range("objects.epsilon_m", self.epsilon_m, 0.0, 100.0)?;
-        check_range("objects.velocity_feature_tau_s", self.velocity_feature_tau_s, 0.0, 10.0)?;
+        check_range(
+            "objects.velocity_feature_tau_s",
+            self.velocity_feature_tau_s,
+            0.0,
+            10.0,
+        )?;
         check_positive("objects.weight_scale", self.weight_scale)?;
         check_positive("objects.age_scale_cycles", self.age_scale_cycles)?;
         check_range("objects.min_speed_mps", self.min_speed_mps, 0.0, 100.0)?;
-        check_range("objects.merge_distance_m", self.merge_distance_m, 0.0, 100.0)?;
+        check_range(
+            "objects.merge_distance_m",
+            self.merge_distance_m,
+            0.0,
+            100.0,
+        )?;
         check_range("objects.merge_speed_mps", self.merge_speed_mps, 0.0, 100.0)?;
         Ok(self.clone())
     }
@@ -776,7 +824,10 @@ mod tests {
     fn unknown_key_is_rejected() -> Result<(), ConfigError> {
         let f = ConfigFile::parse("[dogm.bayes]\np_mn = 0.1\n", Path::new("t.toml"))?;
         let err = f.section::<DogmConfig>("dogm").err().map(|e| e.to_string());
-        assert!(err.as_deref().is_some_and(|m| m.contains("p_mn")), "{err:?}");
+        assert!(
+            err.as_deref().is_some_and(|m| m.contains("p_mn")),
+            "{err:?}"
+        );
         Ok(())
     }
 
@@ -784,27 +835,47 @@ mod tests {
     fn bad_values_name_their_key() {
         let mut c = DogmConfig::default();
         c.bayes.rates_per_s[1][1] = -1.0;
-        let e = c.validate().err().map(|e| e.to_string()).unwrap_or_default();
+        let e = c
+            .validate()
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
         assert!(e.contains("dogm.bayes.rates_per_s[1]"), "{e}");
 
         let mut c = DogmConfig::default();
         c.ism.v_hi_mps = 0.1;
-        let e = c.validate().err().map(|e| e.to_string()).unwrap_or_default();
+        let e = c
+            .validate()
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
         assert!(e.contains("dogm.ism.v_hi_mps"), "{e}");
 
         let mut c = DogmConfig::default();
         c.particles.min_particles = c.particles.max_particles + 1;
-        let e = c.validate().err().map(|e| e.to_string()).unwrap_or_default();
+        let e = c
+            .validate()
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
         assert!(e.contains("dogm.particles.min_particles"), "{e}");
 
         let mut c = DogmConfig::default();
         c.bayes.prior = [0.5, 0.5, 0.0, 0.0];
-        let e = c.validate().err().map(|e| e.to_string()).unwrap_or_default();
+        let e = c
+            .validate()
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
         assert!(e.contains("dogm.bayes.prior"), "{e}");
 
         let mut c = DogmConfig::default();
         c.ism.fov[1].half_angle_deg = 95.0;
-        let e = c.validate().err().map(|e| e.to_string()).unwrap_or_default();
+        let e = c
+            .validate()
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
         assert!(e.contains("dogm.ism.fov[1].half_angle_deg"), "{e}");
     }
 }

@@ -97,7 +97,9 @@ impl Dogm {
             .map_err(|e| FilterError::Shape(format!("invalid grid: {e}")))?;
         let n = spec.cells();
         let prior = params.bayes.prior;
-        let frame = GridFrame::World { origin_cell: [0, 0] };
+        let frame = GridFrame::World {
+            origin_cell: [0, 0],
+        };
         Ok(Dogm {
             ism: Ism::new(spec, params.ism.clone()),
             meas: MeasurementGrid::new(spec),
@@ -301,28 +303,46 @@ impl Dogm {
             return Err(FilterError::Shape("filter map is not world-aligned".into()));
         };
         if self.cycles == 0 {
-            self.map.frame = GridFrame::World { origin_cell: origin };
+            self.map.frame = GridFrame::World {
+                origin_cell: origin,
+            };
         } else if origin != old {
             let delta = [origin[0] - old[0], origin[1] - old[1]];
-            shift_planes(&spec, &self.map.planes, &mut self.scratch, NUM_STATES, delta, &prior);
+            shift_planes(
+                &spec,
+                &self.map.planes,
+                &mut self.scratch,
+                NUM_STATES,
+                delta,
+                &prior,
+            );
             std::mem::swap(&mut self.map.planes, &mut self.scratch);
-            self.map.frame = GridFrame::World { origin_cell: origin };
+            self.map.frame = GridFrame::World {
+                origin_cell: origin,
+            };
         }
         let res64 = f64::from(spec.resolution_m);
         if self.pf.particles().is_empty() {
             self.anchor_cell = origin;
-            self.pf.set_anchor([origin[0] as f64 * res64, origin[1] as f64 * res64]);
+            self.pf
+                .set_anchor([origin[0] as f64 * res64, origin[1] as f64 * res64]);
         } else if (origin[0] - self.anchor_cell[0]).abs() > ANCHOR_LIMIT_CELLS
             || (origin[1] - self.anchor_cell[1]).abs() > ANCHOR_LIMIT_CELLS
         {
-            let d = [origin[0] - self.anchor_cell[0], origin[1] - self.anchor_cell[1]];
+            let d = [
+                origin[0] - self.anchor_cell[0],
+                origin[1] - self.anchor_cell[1],
+            ];
             self.anchor_cell = origin;
             self.pf.move_anchor(
                 [origin[0] as f64 * res64, origin[1] as f64 * res64],
                 [(d[0] as f64 * res64) as f32, (d[1] as f64 * res64) as f32],
             );
         }
-        let cell_offset = [origin[0] - self.anchor_cell[0], origin[1] - self.anchor_cell[1]];
+        let cell_offset = [
+            origin[0] - self.anchor_cell[0],
+            origin[1] - self.anchor_cell[1],
+        ];
         let place = Placement {
             cell_offset,
             offset_m: [
@@ -437,7 +457,11 @@ impl Dogm {
         self.history.stack_into(&self.ego, k, &mut self.stack)?;
         self.stack_maps = k;
         corrector.correct(&self.spec, &self.stack, &mut self.net_ego)?;
-        if let Some(i) = self.net_ego.iter().position(|v| !(v.is_finite() && *v >= 0.0)) {
+        if let Some(i) = self
+            .net_ego
+            .iter()
+            .position(|v| !(v.is_finite() && *v >= 0.0))
+        {
             return Err(FilterError::BadCorrectorOutput(format!(
                 "value {} at index {i} (channel {}, cell {})",
                 self.net_ego[i],

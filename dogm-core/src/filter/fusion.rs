@@ -138,7 +138,12 @@ pub fn write_back(
     let n = fused.len();
     let mut changed = 0;
     for c in 0..n {
-        let p = [planes[c], planes[n + c], planes[2 * n + c], planes[3 * n + c]];
+        let p = [
+            planes[c],
+            planes[n + c],
+            planes[2 * n + c],
+            planes[3 * n + c],
+        ];
         let s_g = argmax_state(p);
         let s_f = CellState::from_index(fused[c] as usize).unwrap_or(s_g);
         newly_dynamic[c] = false;
@@ -165,7 +170,10 @@ mod tests {
     fn unknown_never_changes() {
         let p = FusionParams::default();
         for s_n in CellState::ALL {
-            assert_eq!(fuse_cell(CellState::Unknown, s_n, 1.0, 0.0, &p), CellState::Unknown);
+            assert_eq!(
+                fuse_cell(CellState::Unknown, s_n, 1.0, 0.0, &p),
+                CellState::Unknown
+            );
         }
     }
 
@@ -180,6 +188,9 @@ mod tests {
         let p0 = [planes[0], planes[2], planes[4], planes[6]];
         assert_eq!(argmax_state(p0), CellState::Dynamic);
         assert!((p0.iter().sum::<f32>() - 1.0).abs() < 1e-6);
-        assert_eq!([planes[1], planes[3], planes[5], planes[7]], [0.05, 0.85, 0.05, 0.05]);
+        assert_eq!(
+            [planes[1], planes[3], planes[5], planes[7]],
+            [0.05, 0.85, 0.05, 0.05]
+        );
     }
 }

@@ -40,7 +40,9 @@ impl History {
         let capacity = capacity.max(1);
         let entries = (0..capacity)
             .map(|_| Entry {
-                frame: GridFrame::World { origin_cell: [0, 0] },
+                frame: GridFrame::World {
+                    origin_cell: [0, 0],
+                },
                 timestamp_us: 0,
                 planes: vec![0.0; NUM_STATES * spec.cells()],
             })
@@ -147,7 +149,12 @@ impl History {
 
     /// Writes the `k` newest maps, newest first, aligned into the ego view at `pose`, into `out`
     /// (`4·k × cells`); missing maps and cells are the prior.
-    pub fn stack_into(&self, pose: &EgoPose2, k: usize, out: &mut [f32]) -> Result<(), FilterError> {
+    pub fn stack_into(
+        &self,
+        pose: &EgoPose2,
+        k: usize,
+        out: &mut [f32],
+    ) -> Result<(), FilterError> {
         let n4 = NUM_STATES * self.spec.cells();
         if out.len() != k * n4 {
             return Err(FilterError::Shape(format!(
@@ -188,7 +195,9 @@ mod tests {
     fn ring_keeps_newest_first() -> Result<(), Box<dyn std::error::Error>> {
         let spec = GridSpec::new(2.0, 1.0)?;
         let mut h = History::new(spec, 2, [0.25; 4]);
-        let frame = GridFrame::World { origin_cell: [-1, -1] };
+        let frame = GridFrame::World {
+            origin_cell: [-1, -1],
+        };
         for t in 0..3 {
             let mut m = DogMap::filled(spec, frame, [0.25; 4]);
             m.timestamp_us = t;

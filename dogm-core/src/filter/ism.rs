@@ -168,7 +168,9 @@ impl MeasurementGrid {
         self.lik
             .par_chunks_mut(chunk)
             .for_each(|s| s.fill([1.0; NUM_STATES]));
-        self.evidence.par_chunks_mut(chunk).for_each(|s| s.fill(false));
+        self.evidence
+            .par_chunks_mut(chunk)
+            .for_each(|s| s.fill(false));
         self.occ_mask.par_chunks_mut(chunk).for_each(|s| s.fill(0));
         self.p_assoc.par_chunks_mut(chunk).for_each(|s| s.fill(0.0));
         self.assoc_det
@@ -589,7 +591,10 @@ impl Ism {
             hi = hi.min(rr);
             // a·dx + b ≤ 0 for both boundary half-planes.
             let mut empty = false;
-            for (a, b) in [(-sb - t * cb, dy * (cb - t * sb)), (sb - t * cb, -dy * (cb + t * sb))] {
+            for (a, b) in [
+                (-sb - t * cb, dy * (cb - t * sb)),
+                (sb - t * cb, -dy * (cb + t * sb)),
+            ] {
                 if a > 0.0 {
                     hi = hi.min(-b / a);
                 } else if a < 0.0 {
@@ -739,7 +744,11 @@ mod tests {
         assert!(l[3] > 0.6 && l[3] > l[2], "{l:?}");
         assert_eq!(mg.assoc_det()[c], 0);
         // Cell centre (8.2, 0.2): d² = (0.2/0.5)² + (0.2/0.4)² ⇒ p_assoc = e^{−0.205} ≈ 0.81.
-        assert!((mg.p_assoc()[c] - 0.815).abs() < 0.01, "{}", mg.p_assoc()[c]);
+        assert!(
+            (mg.p_assoc()[c] - 0.815).abs() < 0.01,
+            "{}",
+            mg.p_assoc()[c]
+        );
         Ok(())
     }
 

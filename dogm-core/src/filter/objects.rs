@@ -64,7 +64,13 @@ impl Acc {
     }
     fn mean(&self) -> [f64; 5] {
         let k = self.n.max(1) as f64;
-        [self.x / k, self.y / k, self.vx / k, self.vy / k, self.age / k]
+        [
+            self.x / k,
+            self.y / k,
+            self.vx / k,
+            self.vy / k,
+            self.age / k,
+        ]
     }
 }
 
@@ -116,7 +122,11 @@ pub fn extract_objects(
     let labels = Hdbscan::new(&data, hp)
         .cluster()
         .map_err(|e| FilterError::Clustering(e.to_string()))?;
-    let n_clusters = labels.iter().copied().max().map_or(0, |m| (m + 1).max(0) as usize);
+    let n_clusters = labels
+        .iter()
+        .copied()
+        .max()
+        .map_or(0, |m| (m + 1).max(0) as usize);
     let mut acc = vec![Acc::default(); n_clusters];
     for (m, &l) in labels.iter().enumerate() {
         if l < 0 {
@@ -155,9 +165,9 @@ pub fn extract_objects(
         }
     }
     let mut merged = vec![Acc::default(); n_clusters];
-    for c in 0..n_clusters {
+    for (c, a) in acc.iter().enumerate() {
         let r = find(&mut parent, c);
-        merged[r].add(&acc[c]);
+        merged[r].add(a);
     }
     let w_per_sample = w_total / n_s as f64;
     let mut out = Vec::new();
@@ -168,7 +178,8 @@ pub fn extract_objects(
             continue;
         }
         let mass = a.n as f64 * w_per_sample;
-        let conf = (1.0 - (-mass / cfg.weight_scale).exp()) * (m[4] / cfg.age_scale_cycles).min(1.0);
+        let conf =
+            (1.0 - (-mass / cfg.weight_scale).exp()) * (m[4] / cfg.age_scale_cycles).min(1.0);
         out.push(DetectedObject {
             position_world_m: [
                 particles.anchor_world_m[0] + m[0],

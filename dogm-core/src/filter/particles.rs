@@ -406,10 +406,8 @@ impl ParticleFilter {
                     let c = c0 + i;
                     let pd = p_d[c];
                     let m_dyn = if pd >= pp.p_keep { pd } else { 0.0 };
-                    let is_d = m_dyn > 0.0
-                        && pd > p_all[c]
-                        && pd > p_all[n + c]
-                        && pd > p_all[2 * n + c];
+                    let is_d =
+                        m_dyn > 0.0 && pd > p_all[c] && pd > p_all[n + c] && pd > p_all[2 * n + c];
                     let mp = m_pred[c].min(1.0);
                     let born = if is_d {
                         let pb = pp.p_birth * (1.0 - mp);
@@ -500,7 +498,11 @@ impl ParticleFilter {
                     let s_hat: f64 = w_hat[a..b].iter().map(|v| f64::from(*v)).sum();
                     let mp = f64::from(m_pred[c].min(1.0));
                     let rp = f64::from(rho_p[c]);
-                    ma[i] = if s_hat > 0.0 { (rp / s_hat) as f32 } else { 0.0 };
+                    ma[i] = if s_hat > 0.0 {
+                        (rp / s_hat) as f32
+                    } else {
+                        0.0
+                    };
                     mu[i] = if mp > 0.0 { (rp / mp) as f32 } else { 0.0 };
                 }
             });
@@ -580,8 +582,8 @@ impl ParticleFilter {
         } else {
             0
         };
-        let vb = ((pp.birth_ratio * v_target as f64).ceil() as usize)
-            .min(self.pool.x_m.capacity() - np);
+        let vb =
+            ((pp.birth_ratio * v_target as f64).ceil() as usize).min(self.pool.x_m.capacity() - np);
         self.birth_cell.clear();
         if vb > 0 && newborn_mass > 0.0 {
             let scale = vb as f64 / newborn_mass;
@@ -719,7 +721,11 @@ impl ParticleFilter {
                     cum.iter_mut().for_each(|v| *v += o);
                 });
         }
-        let v_out = if w_total > 0.0 && total > 0 { v_target } else { 0 };
+        let v_out = if w_total > 0.0 && total > 0 {
+            v_target
+        } else {
+            0
+        };
         self.cur.set_len(v_out);
         if v_out > 0 {
             let step = w_total / v_out as f64;

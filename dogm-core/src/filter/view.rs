@@ -52,9 +52,7 @@ impl FrameMap {
     #[inline]
     pub fn target_center_world(&self, ix: usize, iy: usize) -> [f64; 2] {
         match &self.to {
-            GridFrame::World { origin_cell } => {
-                self.spec.world_cell_center_m(*origin_cell, ix, iy)
-            }
+            GridFrame::World { origin_cell } => self.spec.world_cell_center_m(*origin_cell, ix, iy),
             GridFrame::Ego { pose } => {
                 let [ex, ey] = self.spec.ego_cell_center_m(ix, iy);
                 let (ex, ey) = (f64::from(ex), f64::from(ey));
@@ -221,7 +219,8 @@ pub(crate) fn shift_planes(
                 out.fill(f);
                 return;
             }
-            let src_row = &src[plane * n + sy as usize * side..plane * n + (sy as usize + 1) * side];
+            let src_row =
+                &src[plane * n + sy as usize * side..plane * n + (sy as usize + 1) * side];
             // Source columns ix + dx for ix in 0..side, clipped.
             let dx = delta[0];
             let lo = (-dx).clamp(0, side_i) as usize; // first ix with a source
@@ -265,7 +264,9 @@ mod tests {
             yaw_rad: 0.0,
         };
         let origin = spec.origin_cell_for(pose.x_m, pose.y_m);
-        let world = GridFrame::World { origin_cell: origin };
+        let world = GridFrame::World {
+            origin_cell: origin,
+        };
         let ego = GridFrame::Ego { pose };
         let n = spec.cells();
         let src: Vec<f32> = (0..4 * n).map(|v| v as f32).collect();
@@ -286,7 +287,13 @@ mod tests {
             yaw_rad: std::f64::consts::FRAC_PI_2,
         };
         let origin = spec.origin_cell_for(0.0, 0.0);
-        let mut src = DogMap::filled(spec, GridFrame::World { origin_cell: origin }, [0.25; 4]);
+        let mut src = DogMap::filled(
+            spec,
+            GridFrame::World {
+                origin_cell: origin,
+            },
+            [0.25; 4],
+        );
         let n = spec.cells();
         src.vel_mean_mps[..n].fill(3.0); // +x world (east)
         src.vel_cov[..n].fill(4.0); // var_x

@@ -29,7 +29,13 @@ pub fn rng(seed: u64) -> Pcg64Mcg {
 }
 
 /// A radar mounted at the ego origin with a yaw offset, as a world-frame view.
-pub fn radar_at(ego: &EgoPose2, mount_xy: [f64; 2], mount_yaw: f64, id: u8, t_us: i64) -> RadarView {
+pub fn radar_at(
+    ego: &EgoPose2,
+    mount_xy: [f64; 2],
+    mount_yaw: f64,
+    id: u8,
+    t_us: i64,
+) -> RadarView {
     RadarView {
         radar: id,
         sensor_world_m: ego.world_from_ego(mount_xy[0], mount_xy[1]),
@@ -87,7 +93,10 @@ pub fn cell_centers(map: &DogMap) -> Vec<(usize, [f64; 2])> {
     let mut out = Vec::with_capacity(side * side);
     for iy in 0..side {
         for ix in 0..side {
-            out.push((map.spec.index(ix, iy), map.spec.world_cell_center_m(origin_cell, ix, iy)));
+            out.push((
+                map.spec.index(ix, iy),
+                map.spec.world_cell_center_m(origin_cell, ix, iy),
+            ));
         }
     }
     out

@@ -87,7 +87,9 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// Runs `dogm run`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let file = match &args.config {
-        Some(p) => ConfigFile::load(p).with_context(|| format!("loading config {}", p.display()))?,
+        Some(p) => {
+            ConfigFile::load(p).with_context(|| format!("loading config {}", p.display()))?
+        }
         None => ConfigFile::empty(),
     };
     let spec: GridSpec = file.section("grid")?;
@@ -130,8 +132,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         })
         .context("serialising the effective config")?;
         let header = "# Effective config of this `dogm run` (no --config was given).\n";
-        dogm_core::io::write_atomic(&out.join("config.toml"), format!("{header}{text}").as_bytes())
-            .with_context(|| format!("writing {}", out.join("config.toml").display()))?;
+        dogm_core::io::write_atomic(
+            &out.join("config.toml"),
+            format!("{header}{text}").as_bytes(),
+        )
+        .with_context(|| format!("writing {}", out.join("config.toml").display()))?;
     } else {
         file.write_copy(out)?;
     }
@@ -160,7 +165,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     );
     bar.set_message(args.scene.clone());
 
-    let mut view = DogMap::filled(spec, GridFrame::World { origin_cell: [0, 0] }, [0.25; 4]);
+    let mut view = DogMap::filled(
+        spec,
+        GridFrame::World {
+            origin_cell: [0, 0],
+        },
+        [0.25; 4],
+    );
     let mut frames = Vec::new();
     let mut index = Vec::new();
     let mut timings: Vec<StageTimings> = Vec::with_capacity(cycles.len());
