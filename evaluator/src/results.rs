@@ -78,13 +78,19 @@ pub fn policy_notes(grid: &GridSpec, eval: &EvalConfig, lab: &LabelerConfig) -> 
     };
     vec![
         format!(
-            "ground truth: the baseline DOGMap corrected with boxes of categories {:?}; box speed < {} m/s → static, else dynamic; NaN box velocity → {:?} (labeler.nan_velocity); dynamic cells outside boxes: {:?}",
-            lab.categories, lab.dynamic_speed_mps, lab.nan_velocity, lab.dynamic_outside_boxes
+            "ground truth: the baseline DOGMap corrected with boxes of categories {:?}; box speed < {} m/s → static, else dynamic; NaN box velocity → {} (labeler.nan_velocity); dynamic cells outside boxes: {} (labeler.dynamic_outside_boxes)",
+            lab.categories,
+            lab.dynamic_speed_mps,
+            config_name(&lab.nan_velocity),
+            config_name(&lab.dynamic_outside_boxes)
         ),
         "Table II counts observed cells only: cells whose ground truth is not unknown; counts are pooled over all keyframes; a predicted unknown on an observed cell is a miss".to_owned(),
         format!(
-            "Table III: GT objects with speed > {} m/s whose centre lies in the {} m × {} m grid around the ego; NaN GT velocity → {:?} (eval.nan_velocity)",
-            eval.dynamic_speed_mps, grid.extent_m, grid.extent_m, eval.nan_velocity
+            "Table III: GT objects with speed > {} m/s whose centre lies in the {} m × {} m grid around the ego; NaN GT velocity → {} (eval.nan_velocity)",
+            eval.dynamic_speed_mps,
+            grid.extent_m,
+            grid.extent_m,
+            config_name(&eval.nan_velocity)
         ),
         pred.to_owned(),
         format!(
@@ -114,10 +120,28 @@ fn pct(v: Option<f64>, digits: usize) -> String {
     }
 }
 
+/// A published value with at least `digits` decimals, more where the paper printed more
+/// (Table III's 0.24).
 fn ref_cell(v: Option<f64>, digits: usize) -> String {
     match v {
-        Some(x) => format!("{:.*}", digits, x),
+        Some(x) => {
+            let scale = 10f64.powi(digits as i32);
+            let d = if ((x * scale).round() - x * scale).abs() < 1e-6 {
+                digits
+            } else {
+                digits + 1
+            };
+            format!("{x:.d$}")
+        }
         None => "—".to_owned(),
+    }
+}
+
+/// The config spelling of an enum value (its serde name), for the notes.
+fn config_name<T: Serialize + std::fmt::Debug>(v: &T) -> String {
+    match serde_json::to_value(v) {
+        Ok(serde_json::Value::String(s)) => s,
+        _ => format!("{v:?}"),
     }
 }
 

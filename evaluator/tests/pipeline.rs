@@ -210,7 +210,7 @@ fn nan_velocity_policy_moves_the_truck_into_table_three() -> R {
     assert!(
         res.notes
             .iter()
-            .any(|n| n.contains("NaN GT velocity → Dynamic"))
+            .any(|n| n.contains("NaN GT velocity → dynamic"))
     );
     Ok(())
 }
@@ -234,6 +234,8 @@ fn writes_tables_results_and_submission() -> R {
         "all dynamic",
         "every prediction is a candidate for every class",
         "observed cells only",
+        "| 0.24 |",
+        "NaN box velocity → static (labeler.nan_velocity)",
     ] {
         assert!(md.contains(needle), "results.md lacks {needle:?}\n{md}");
     }
