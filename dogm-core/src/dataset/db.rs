@@ -1,7 +1,7 @@
 //! The nuScenes database: the 13 tables of one version, indexed and cross-linked once.
 //!
-//! [`NuScenes::load`] reads `<dataroot>/<version>/<table>.json` for every table (streaming each
-//! file through a buffered reader straight into `Vec<Record>`, no intermediate JSON tree), builds
+//! [`NuScenes::load`] reads `<dataroot>/<version>/<table>.json` for every table (one file's
+//! bytes at a time, parsed straight into `Vec<Record>`, no intermediate JSON tree), builds
 //! one `token → index` map per table, and resolves every foreign key at load time, so that later
 //! lookups cannot fail on a dangling token. Everything wrong with the files is reported as a
 //! [`DatasetError`] naming the table, the file, the record token and the field:
@@ -15,7 +15,7 @@
 
 use std::collections::HashMap;
 use std::fs::File;
-use std::io::BufReader;
+use std::io::{BufReader, Read};
 use std::path::{Path, PathBuf};
 
 use nalgebra::{Isometry3, UnitQuaternion};
@@ -155,9 +155,17 @@ impl Tables {
 /// Reads `<dir>/<T::TABLE>.json` into records; errors name the table, file, record and field.
 pub fn read_table<T: DeserializeOwned + Record>(dir: &Path) -> Result<Vec<T>, DatasetError> {
     let path = dir.join(format!("{}.json", T::TABLE));
-    let file = open_table::<T>(&path)?;
-    let reader = BufReader::with_capacity(1 << 16, file);
-    match serde_json::from_reader::<_, Vec<T>>(reader) {
+    let mut file = open_table::<T>(&path)?;
+    // One table's bytes at a time, parsed straight into typed records (no JSON tree). Measured
+    // on a 96 MB copy of the fixture (dev profile): 1.5 s and 159 MB peak RSS, against 5.7 s and
+    // 149 MB when streaming through a BufReader — serde_json's reader path is byte-by-byte.
+    let mut bytes = Vec::new();
+    file.read_to_end(&mut bytes)
+        .map_err(|source| DatasetError::Io {
+            path: path.clone(),
+            source,
+        })?;
+    match serde_json::from_slice::<Vec<T>>(&bytes) {
         Ok(v) => Ok(v),
         Err(e) => Err(classify_json_error::<T>(&path, e)),
     }
