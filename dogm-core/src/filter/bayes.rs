@@ -32,7 +32,7 @@ pub fn transition_matrix(rates_per_s: &Matrix4<f64>, dt_s: f64) -> [[f32; NUM_ST
 }
 
 /// `p·T` for a row vector `p`.
-#[inline]
+#[inline(always)]
 pub fn predict(p: [f32; NUM_STATES], t: &[[f32; NUM_STATES]; NUM_STATES]) -> [f32; NUM_STATES] {
     let mut out = [0.0; NUM_STATES];
     for (i, pi) in p.iter().enumerate() {
@@ -45,7 +45,10 @@ pub fn predict(p: [f32; NUM_STATES], t: &[[f32; NUM_STATES]; NUM_STATES]) -> [f3
 
 /// Normalises `p` to sum 1 and projects it into `[p_min, p_max]` keeping the sum (see module
 /// doc). A non-positive or non-finite sum yields `fallback`.
-#[inline]
+///
+/// Written without data-dependent branches (selects only) so that the per-cell loops that call
+/// it vectorise.
+#[inline(always)]
 pub fn clamp_normalise(
     p: [f32; NUM_STATES],
     p_min: f32,
@@ -53,35 +56,65 @@ pub fn clamp_normalise(
     fallback: [f32; NUM_STATES],
 ) -> [f32; NUM_STATES] {
     let s = p[0] + p[1] + p[2] + p[3];
-    if !(s > 0.0 && s.is_finite()) {
-        return fallback;
-    }
+    let ok = s > 0.0 && s < f32::INFINITY;
     let inv = 1.0 / s;
-    let mut q = [0.0f32; NUM_STATES];
-    let mut sum = 0.0;
-    for k in 0..NUM_STATES {
-        q[k] = (p[k] * inv).clamp(p_min, p_max);
-        sum += q[k];
-    }
+    let q = p.map(|v| (v * inv).clamp(p_min, p_max));
+    let sum = q[0] + q[1] + q[2] + q[3];
     let n = NUM_STATES as f32;
-    if sum > 1.0 {
-        let room = sum - n * p_min;
-        if room > 0.0 {
-            let f = (1.0 - n * p_min) / room;
-            for v in &mut q {
-                *v = p_min + (*v - p_min) * f;
-            }
-        }
-    } else if sum < 1.0 {
-        let room = n * p_max - sum;
-        if room > 0.0 {
-            let f = (n * p_max - 1.0) / room;
-            for v in &mut q {
-                *v = p_max - (p_max - *v) * f;
-            }
-        }
+    // Excess: shrink the headroom above p_min; deficit: shrink the headroom below p_max.
+    let f_hi = (1.0 - n * p_min) / (sum - n * p_min);
+    let f_lo = (n * p_max - 1.0) / (n * p_max - sum);
+    let mut out = [0.0f32; NUM_STATES];
+    for k in 0..NUM_STATES {
+        let hi = p_min + (q[k] - p_min) * f_hi;
+        let lo = p_max - (p_max - q[k]) * f_lo;
+        let v = if sum > 1.0 {
+            hi
+        } else if sum < 1.0 {
+            lo
+        } else {
+            q[k]
+        };
+        out[k] = if ok { v } else { fallback[k] };
     }
-    q
+    out
+}
+
+/// Prediction, update and clamp for one chunk of cells (SoA slices of equal length):
+/// `P ← clamp_normalise((P·T) ⊙ L)`; with `kappa > 0` the predicted `P_D` is first raised to
+/// `kappa·min(1, m_pred)`. `L` is 1 in cells without evidence, which makes the update a no-op.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn predict_update(
+    p: [&mut [f32]; NUM_STATES],
+    l: [&[f32]; NUM_STATES],
+    m_pred: &[f32],
+    t: &[[f32; NUM_STATES]; NUM_STATES],
+    kappa: f32,
+    p_min: f32,
+    p_max: f32,
+    prior: [f32; NUM_STATES],
+) {
+    let [p0, p1, p2, p3] = p;
+    let n = p0.len();
+    let (p1, p2, p3) = (&mut p1[..n], &mut p2[..n], &mut p3[..n]);
+    let (l0, l1, l2, l3) = (&l[0][..n], &l[1][..n], &l[2][..n], &l[3][..n]);
+    let m_pred = &m_pred[..n];
+    for i in 0..n {
+        let x = [p0[i], p1[i], p2[i], p3[i]];
+        let mut q = predict(x, t);
+        if kappa > 0.0 {
+            q[3] = q[3].max(kappa * m_pred[i].min(1.0));
+        }
+        q[0] *= l0[i];
+        q[1] *= l1[i];
+        q[2] *= l2[i];
+        q[3] *= l3[i];
+        let r = clamp_normalise(q, p_min, p_max, prior);
+        p0[i] = r[0];
+        p1[i] = r[1];
+        p2[i] = r[2];
+        p3[i] = r[3];
+    }
 }
 
 #[cfg(test)]

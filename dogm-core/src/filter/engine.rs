@@ -24,7 +24,7 @@ use rayon::prelude::*;
 
 use crate::corrector::Corrector;
 use crate::error::FilterError;
-use crate::filter::bayes::{clamp_normalise, predict, transition_matrix};
+use crate::filter::bayes::{predict_update, transition_matrix};
 use crate::filter::config::DogmParams;
 use crate::filter::fusion::{fuse_grid, write_back};
 use crate::filter::history::History;
@@ -412,38 +412,40 @@ impl Dogm {
         let tm = transition_matrix(&b.rates_per_s, dt_s);
         let (p_min, p_max, kappa, prior) = (b.p_min, b.p_max, b.particle_coupling, b.prior);
         let lik = self.meas.raw_likelihood();
-        let ev = self.meas.evidence();
+        let (l0, rest) = lik.split_at(n);
+        let (l1, rest) = rest.split_at(n);
+        let (l2, l3) = rest.split_at(n);
         let m_pred = self.pf.predicted_mass();
         let (p0, rest) = self.map.planes.split_at_mut(n);
         let (p1, rest) = rest.split_at_mut(n);
         let (p2, p3) = rest.split_at_mut(n);
         (
-            p0.par_chunks_mut(CELL_CHUNK),
-            p1.par_chunks_mut(CELL_CHUNK),
-            p2.par_chunks_mut(CELL_CHUNK),
-            p3[..n].par_chunks_mut(CELL_CHUNK),
-            lik.par_chunks(CELL_CHUNK),
-            ev.par_chunks(CELL_CHUNK),
+            (
+                p0.par_chunks_mut(CELL_CHUNK),
+                p1.par_chunks_mut(CELL_CHUNK),
+                p2.par_chunks_mut(CELL_CHUNK),
+                p3[..n].par_chunks_mut(CELL_CHUNK),
+            ),
+            (
+                l0.par_chunks(CELL_CHUNK),
+                l1.par_chunks(CELL_CHUNK),
+                l2.par_chunks(CELL_CHUNK),
+                l3[..n].par_chunks(CELL_CHUNK),
+            ),
             m_pred.par_chunks(CELL_CHUNK),
         )
             .into_par_iter()
-            .for_each(|(a, bb, c, d, l, e, m)| {
-                for i in 0..a.len() {
-                    let mut q = predict([a[i], bb[i], c[i], d[i]], &tm);
-                    if kappa > 0.0 {
-                        q[3] = q[3].max(kappa * m[i].min(1.0));
-                    }
-                    if e[i] {
-                        for (k, v) in q.iter_mut().enumerate() {
-                            *v *= l[i][k];
-                        }
-                    }
-                    let q = clamp_normalise(q, p_min, p_max, prior);
-                    a[i] = q[0];
-                    bb[i] = q[1];
-                    c[i] = q[2];
-                    d[i] = q[3];
-                }
+            .for_each(|((a, bb, c, d), (la, lb, lc, ld), m)| {
+                predict_update(
+                    [a, bb, c, d],
+                    [la, lb, lc, ld],
+                    m,
+                    &tm,
+                    kappa,
+                    p_min,
+                    p_max,
+                    prior,
+                );
             });
     }
 

@@ -71,13 +71,18 @@ pub struct DetectionGeometry {
 pub struct MeasurementGrid {
     spec: GridSpec,
     origin_cell: [i64; 2],
-    lik: Vec<[f32; NUM_STATES]>,
+    /// Likelihood products, channel-major `4 × cells` (1 where nothing was observed).
+    lik: Vec<f32>,
     evidence: Vec<bool>,
     occ_mask: Vec<u32>,
     p_assoc: Vec<f32>,
     assoc_det: Vec<u32>,
     d_meas_m: Vec<f32>,
     detections: Vec<DetectionGeometry>,
+    /// Cells whose occupancy/association entries are set (for the sparse reset).
+    occ_cells: Vec<u32>,
+    /// Cells whose `d_meas` is finite (for the sparse reset).
+    dmeas_cells: Vec<u32>,
 }
 
 impl MeasurementGrid {
@@ -87,13 +92,15 @@ impl MeasurementGrid {
         MeasurementGrid {
             spec,
             origin_cell: [0, 0],
-            lik: vec![[1.0; NUM_STATES]; n],
+            lik: vec![1.0; NUM_STATES * n],
             evidence: vec![false; n],
             occ_mask: vec![0; n],
             p_assoc: vec![0.0; n],
             assoc_det: vec![NO_DETECTION; n],
             d_meas_m: vec![f32::INFINITY; n],
             detections: Vec::new(),
+            occ_cells: Vec::with_capacity(n),
+            dmeas_cells: Vec::with_capacity(n),
         }
     }
 
@@ -124,13 +131,20 @@ impl MeasurementGrid {
         if !self.evidence[c] {
             return [0.25; NUM_STATES];
         }
-        let l = self.lik[c];
+        let n = self.spec.cells();
+        let l = [
+            self.lik[c],
+            self.lik[n + c],
+            self.lik[2 * n + c],
+            self.lik[3 * n + c],
+        ];
         let s = l[0] + l[1] + l[2] + l[3];
         [l[0] / s, l[1] / s, l[2] / s, l[3] / s]
     }
 
-    /// Unnormalised likelihood products (positive; proportional to [`Self::likelihood`]).
-    pub(crate) fn raw_likelihood(&self) -> &[[f32; NUM_STATES]] {
+    /// Unnormalised likelihood products, channel-major `4 × cells` (positive, proportional to
+    /// [`Self::likelihood`], exactly 1 in cells without evidence).
+    pub(crate) fn raw_likelihood(&self) -> &[f32] {
         &self.lik
     }
 
@@ -165,20 +179,20 @@ impl MeasurementGrid {
     fn reset(&mut self, origin_cell: [i64; 2]) {
         self.origin_cell = origin_cell;
         let chunk = super::par::CELL_CHUNK;
-        self.lik
-            .par_chunks_mut(chunk)
-            .for_each(|s| s.fill([1.0; NUM_STATES]));
-        self.evidence
-            .par_chunks_mut(chunk)
-            .for_each(|s| s.fill(false));
-        self.occ_mask.par_chunks_mut(chunk).for_each(|s| s.fill(0));
-        self.p_assoc.par_chunks_mut(chunk).for_each(|s| s.fill(0.0));
-        self.assoc_det
-            .par_chunks_mut(chunk)
-            .for_each(|s| s.fill(NO_DETECTION));
-        self.d_meas_m
-            .par_chunks_mut(chunk)
-            .for_each(|s| s.fill(f32::INFINITY));
+        self.lik.par_chunks_mut(chunk).for_each(|s| s.fill(1.0));
+        self.evidence.par_chunks_mut(chunk).for_each(|s| s.fill(false));
+        // Sparse entries: only the cells set last cycle.
+        for &c in &self.occ_cells {
+            let c = c as usize;
+            self.occ_mask[c] = 0;
+            self.p_assoc[c] = 0.0;
+            self.assoc_det[c] = NO_DETECTION;
+        }
+        self.occ_cells.clear();
+        for &c in &self.dmeas_cells {
+            self.d_meas_m[c as usize] = f32::INFINITY;
+        }
+        self.dmeas_cells.clear();
     }
 }
 
@@ -378,6 +392,7 @@ impl Ism {
                 self.block_free(r, g);
             }
             let p_occ_max = self.p.p_occ_max;
+            let n_cells = self.spec.cells();
             for &c in &self.touched {
                 let c = c as usize;
                 let m = self.occ_scratch[c];
@@ -393,11 +408,13 @@ impl Ism {
                     (u0 + m * (1.0 - q)).max(eps),
                     (u0 + m * q).max(eps),
                 ];
-                let acc = &mut out.lik[c];
-                for k in 0..NUM_STATES {
-                    acc[k] *= l[k];
+                for (k, lk) in l.iter().enumerate() {
+                    out.lik[k * n_cells + c] *= lk;
                 }
                 out.evidence[c] = true;
+                if out.occ_mask[c] == 0 {
+                    out.occ_cells.push(c as u32);
+                }
                 out.occ_mask[c] |= 1u32 << r;
                 if g.doppler_valid {
                     let pa = m / p_occ_max;
@@ -412,24 +429,40 @@ impl Ism {
 
         // Phase B: free space, parallel over row blocks (each cell is independent).
         let side = self.spec.side();
+        let n = self.spec.cells();
         let rows_per_chunk = (super::par::CELL_CHUNK / side).max(1);
+        let block = rows_per_chunk * side;
         let this = &*self;
         let occ_mask = &out.occ_mask;
-        out.lik
-            .par_chunks_mut(rows_per_chunk * side)
-            .zip(out.evidence.par_chunks_mut(rows_per_chunk * side))
+        let (l0, rest) = out.lik.split_at_mut(n);
+        let (l1, rest) = rest.split_at_mut(n);
+        let (l2, l3) = rest.split_at_mut(n);
+        (
+            l0.par_chunks_mut(block),
+            l1.par_chunks_mut(block),
+            l2.par_chunks_mut(block),
+            l3.par_chunks_mut(block),
+            out.evidence.par_chunks_mut(block),
+        )
+            .into_par_iter()
             .enumerate()
-            .for_each(|(k, (lik, ev))| {
+            .for_each(|(k, (a, b, c, d, ev))| {
                 let iy0 = k * rows_per_chunk;
-                let rows = lik.len() / side;
+                let rows = a.len() / side;
                 for row in 0..rows {
                     let iy = iy0 + row;
-                    let lrow = &mut lik[row * side..(row + 1) * side];
-                    let erow = &mut ev[row * side..(row + 1) * side];
+                    let span = row * side..(row + 1) * side;
+                    let mut lrow = [
+                        &mut a[span.clone()],
+                        &mut b[span.clone()],
+                        &mut c[span.clone()],
+                        &mut d[span.clone()],
+                    ];
+                    let erow = &mut ev[span];
                     let mrow = &occ_mask[iy * side..(iy + 1) * side];
                     for (r, view) in input.radars.iter().enumerate() {
                         let s = local(view.sensor_world_m);
-                        this.free_row(r, s, view.yaw_world_rad as f32, iy, lrow, erow, mrow);
+                        this.free_row(r, s, view.yaw_world_rad as f32, iy, &mut lrow, erow, mrow);
                     }
                 }
             });
@@ -450,13 +483,28 @@ impl Ism {
         p.q_lo + t * (p.q_hi - p.q_lo)
     }
 
+    /// FOV range (m) at a bearing (rad, relative to boresight) from the sector list.
+    fn sector_range(&self, bearing_abs_rad: f32) -> f32 {
+        self.p
+            .fov
+            .iter()
+            .filter(|(half, _)| bearing_abs_rad <= *half)
+            .map(|(_, r)| *r)
+            .fold(0.0f32, f32::max)
+    }
+
     /// Scatters one detection's footprint into the per-radar scratch (max, lowest index on ties).
+    ///
+    /// Cells are rejected cheaply first (range band, then `|tan Δθ|` bound); `Δθ` is
+    /// `atan(cross/dot)` by its Taylor series for `|tan Δθ| < 0.25` (error < 1e-5 rad) and the
+    /// library `atan` beyond. The per-cell FOV test only runs for footprints that reach the
+    /// FOV's border.
     fn stamp_occupancy(&mut self, j: u32, g: &DetectionGeometry, bore: [f32; 2]) {
         let res = self.spec.resolution_m;
         let side = self.spec.side() as i64;
         let n_sig = self.p.footprint_sigmas;
         let a = n_sig * g.sigma_range_m;
-        let ang = (n_sig * g.sigma_azimuth_rad).min(std::f32::consts::FRAC_PI_2);
+        let ang = (n_sig * g.sigma_azimuth_rad).min(1.5);
         let b = (g.range_m + a) * ang.sin();
         let ext_x = a * g.dir[0].abs() + b * g.dir[1].abs() + res;
         let ext_y = a * g.dir[1].abs() + b * g.dir[0].abs() + res;
@@ -467,34 +515,48 @@ impl Ism {
         if ix0 > ix1 || iy0 > iy1 {
             return;
         }
+        let gate = self.sector_range(g.bearing_rad.abs() + ang) < g.range_m + a;
         let inv_sr = 1.0 / g.sigma_range_m;
         let inv_st = 1.0 / g.sigma_azimuth_rad;
         let d2_max = n_sig * n_sig;
+        let r_lo = (g.range_m - a).max(0.0);
+        let (r_lo2, r_hi2) = (r_lo * r_lo, (g.range_m + a) * (g.range_m + a));
+        let t_max = ang.tan();
         let p_occ_max = self.p.p_occ_max;
         let side = side as usize;
         for iy in iy0 as usize..=iy1 as usize {
             let qy = (iy as f32 + 0.5) * res - g.sensor_m[1];
             for ix in ix0 as usize..=ix1 as usize {
                 let qx = (ix as f32 + 0.5) * res - g.sensor_m[0];
-                let rq = (qx * qx + qy * qy).sqrt();
-                let dr = rq - g.range_m;
-                if dr.abs() > a {
+                let r2 = qx * qx + qy * qy;
+                if r2 < r_lo2 || r2 > r_hi2 {
                     continue;
                 }
-                let cross = g.dir[0] * qy - g.dir[1] * qx;
                 let dot = g.dir[0] * qx + g.dir[1] * qy;
-                let dth = cross.atan2(dot);
-                let tr = dr * inv_sr;
+                let cross = g.dir[0] * qy - g.dir[1] * qx;
+                if dot <= 0.0 || cross.abs() > t_max * dot {
+                    continue;
+                }
+                let rq = r2.sqrt();
+                let tr = (rq - g.range_m) * inv_sr;
+                let x = cross / dot;
+                let dth = if x.abs() < 0.25 {
+                    let x2 = x * x;
+                    x * (1.0 - x2 * (1.0 / 3.0 - x2 * 0.2))
+                } else {
+                    x.atan()
+                };
                 let tt = dth * inv_st;
                 let d2 = tr * tr + tt * tt;
                 if d2 > d2_max {
                     continue;
                 }
-                // FOV gate in the sensor frame.
-                let xs = bore[0] * qx + bore[1] * qy;
-                let ys = bore[0] * qy - bore[1] * qx;
-                if rq > self.fov_range(xs, ys) {
-                    continue;
+                if gate {
+                    let xs = bore[0] * qx + bore[1] * qy;
+                    let ys = bore[0] * qy - bore[1] * qx;
+                    if rq > self.fov_range(xs, ys) {
+                        continue;
+                    }
                 }
                 let o = p_occ_max * (-0.5 * d2).exp();
                 let c = ix + side * iy;
@@ -553,6 +615,9 @@ impl Ism {
                     };
                     let c = (ix + side * iy) as usize;
                     if d < out.d_meas_m[c] {
+                        if out.d_meas_m[c].is_infinite() {
+                            out.dmeas_cells.push(c as u32);
+                        }
                         out.d_meas_m[c] = d;
                     }
                 }
@@ -568,7 +633,7 @@ impl Ism {
         s: [f32; 2],
         yaw: f32,
         iy: usize,
-        lik: &mut [[f32; NUM_STATES]],
+        lik: &mut [&mut [f32]; NUM_STATES],
         ev: &mut [bool],
         occ_mask: &[u32],
     ) {
@@ -655,11 +720,10 @@ impl Ism {
                 let m_free = p.f_max - (p.f_max - p.f_far) * (rq / self.fov_bins[b]);
                 let u0 = (0.25 * (1.0 - m_free)).max(eps);
                 let lf = (m_free + 0.25 * (1.0 - m_free)).max(eps);
-                let acc = &mut lik[ix];
-                acc[0] *= u0;
-                acc[1] *= lf;
-                acc[2] *= u0;
-                acc[3] *= u0;
+                lik[0][ix] *= u0;
+                lik[1][ix] *= lf;
+                lik[2][ix] *= u0;
+                lik[3][ix] *= u0;
                 ev[ix] = true;
             }
         }
