@@ -257,8 +257,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 dogm_cfg.seed,
                 c,
                 DriveOptions {
-                    keep_maps: false,
                     objects: true,
+                    ..DriveOptions::default()
                 },
                 |_, _| {},
             )?;

@@ -57,8 +57,15 @@ pub struct KeyframeSnapshot {
     pub frame: GridFrame,
     /// Hard labels of the DOGMap.
     pub labels: Vec<u8>,
-    /// The whole map, if requested.
+    /// The whole map (world-aligned filter grid), if requested.
     pub map: Option<DogMap>,
+    /// The map in the ego-rotated view of the cycle's pose, if requested (training targets are
+    /// labelled in this view: boxes via `LabelBox::world_to_grid_frame(&ego_map.frame)`).
+    pub ego_map: Option<DogMap>,
+    /// The `4·K × side × side` input stack of the cycle (current + K−1 previous maps in the
+    /// current ego view), if requested: exactly what the corrector received when one ran,
+    /// otherwise the engine's history after the step.
+    pub stack: Option<Vec<f32>>,
     /// The filter's objects at this cycle.
     pub objects: Vec<DetectedObject>,
     /// The keyframe's annotations.
@@ -72,6 +79,10 @@ pub struct DriveOptions {
     pub keep_maps: bool,
     /// Run HDBSCAN object extraction at keyframes.
     pub objects: bool,
+    /// Keep the ego-rotated view of the map ([`KeyframeSnapshot::ego_map`]).
+    pub ego_view: bool,
+    /// Keep the K-map input stack with this K (0 = none; at most `dogm.history_len`).
+    pub stack_len: usize,
 }
 
 /// A world-frame label box from a dataset annotation.
@@ -139,6 +150,12 @@ pub fn run_scene(
         let labels = map.argmax_states();
         let frame = map.frame;
         let map_copy = opts.keep_maps.then(|| map.clone());
+        let ego_map = opts.ego_view.then(|| dogm.ego_view_map());
+        let stack = match (opts.stack_len, dogm.corrector_stack()) {
+            (0, _) => None,
+            (_, Some(s)) => Some(s.to_vec()),
+            (k, None) => Some(dogm.history().stack(&cycle.ego, k)),
+        };
         let objects = if opts.objects {
             dogm.objects().map_err(filter_err(cycle.timestamp_us))?
         } else {
@@ -151,6 +168,8 @@ pub fn run_scene(
             frame,
             labels,
             map: map_copy,
+            ego_map,
+            stack,
             objects,
             boxes: kf.annotations.iter().map(annotation_box).collect(),
         });

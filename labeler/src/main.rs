@@ -124,6 +124,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         DriveOptions {
             keep_maps: true,
             objects: false,
+            ..DriveOptions::default()
         },
         |done, total| {
             bar.set_length(total as u64);
