@@ -102,16 +102,21 @@ pub enum Norm {
 /// in speed. burn-flex 0.22.1 has no backward convolution of its own: its weight gradient falls
 /// back to a generic routine that is very slow on high-resolution, few-channel layers
 /// (`shared/spec/burn.md` §2). `Gemm` expresses every convolution as im2col (pad + 9 shifted
-/// slices) followed by a matrix product, so the backward pass runs through gemm instead.
+/// slices) followed by a matrix product, so the backward pass runs through gemm instead;
+/// `Hybrid` keeps burn's convolution for the forward value and the input gradient and takes only
+/// the weight gradient through im2col + gemm.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ConvImpl {
-    /// `Gemm` while gradients are recorded (autodiff input), `Native` otherwise (inference).
+    /// `Hybrid` while gradients are recorded (autodiff input), `Native` otherwise (inference).
     Auto,
     /// burn's `conv2d` / `conv_transpose2d` always.
     Native,
     /// im2col + matmul always.
     Gemm,
+    /// 3×3: native forward and input gradient, im2col + gemm weight gradient; 1×1 and 2×2
+    /// up-convolutions: matmul.
+    Hybrid,
 }
 
 /// Network architecture. Written verbatim into a checkpoint's `config.json`.

@@ -31,13 +31,19 @@ fn he_init() -> Initializer {
     }
 }
 
-/// Whether `imp` selects the gemm path for a tensor.
-fn use_gemm(imp: ConvImpl, x: &Tensor<4>) -> bool {
+/// The implementation to run for input `x`.
+fn resolve(imp: ConvImpl, x: &Tensor<4>) -> ConvImpl {
     match imp {
-        ConvImpl::Gemm => true,
-        ConvImpl::Native => false,
-        ConvImpl::Auto => x.is_autodiff(),
+        ConvImpl::Auto if x.is_autodiff() => ConvImpl::Hybrid,
+        ConvImpl::Auto => ConvImpl::Native,
+        other => other,
     }
+}
+
+/// Whether `imp` selects the matmul path of a 1×1 or up-convolution (which need no im2col:
+/// `Hybrid` and `Gemm` both take it).
+fn use_gemm(imp: ConvImpl, x: &Tensor<4>) -> bool {
+    matches!(resolve(imp, x), ConvImpl::Gemm | ConvImpl::Hybrid)
 }
 
 /// A 3×3 convolution, padding 1, stride 1 or 2, optional bias.
@@ -80,15 +86,25 @@ impl Conv3x3 {
     /// `[B, c_in, H, W] → [B, c_out, H/stride, W/stride]` (H, W divisible by the stride).
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let bias = self.bias.as_ref().map(|b| b.val());
-        if use_gemm(self.imp, &x) {
-            conv3x3_gemm(x, self.weight.val(), bias, self.stride)
-        } else {
-            conv2d(
-                x,
-                self.weight.val(),
-                bias,
-                ConvOptions::new([self.stride; 2], [1, 1], [1, 1], 1),
-            )
+        let native = |x: Tensor<4>, w: Tensor<4>, bias: Option<Tensor<1>>| {
+            conv2d(x, w, bias, ConvOptions::new([self.stride; 2], [1, 1], [1, 1], 1))
+        };
+        match resolve(self.imp, &x) {
+            ConvImpl::Gemm => conv3x3_gemm(x, self.weight.val(), bias, self.stride),
+            ConvImpl::Hybrid => {
+                // Value: exactly the native convolution (the second term is W − W = 0 times
+                // finite columns). Gradients: input and bias through the native convolution
+                // (its input gradient is a fast transposed convolution), weight through the
+                // matmul of the zero term, i.e. `grad_out @ cols(x)ᵀ` in gemm.
+                // `detach` keeps `require_grad` in burn, so constants are made with
+                // `set_require_grad(false)` (an untracked copy of the node).
+                let w = self.weight.val();
+                let w_const = w.clone().set_require_grad(false);
+                let y = native(x.clone(), w_const.clone(), bias);
+                let zero = w - w_const;
+                y + conv3x3_gemm(x.set_require_grad(false), zero, None, self.stride)
+            }
+            _ => native(x, self.weight.val(), bias),
         }
     }
 }
@@ -353,6 +369,33 @@ mod tests {
                     assert!(max_abs_diff(gxa, gxn) < 1e-3);
                 }
                 _ => panic!("missing gradient (stride {stride})"),
+            }
+        }
+    }
+
+    #[test]
+    fn every_conv3x3_implementation_gives_the_same_values_and_gradients() {
+        let dev = Device::flex().autodiff();
+        dev.seed(7);
+        let x = random([2, 4, 6, 10], &dev);
+        let proj = random([2, 3, 3, 5], &dev);
+        let mut reference: Option<(Tensor<4>, Tensor<4>, Tensor<4>)> = None;
+        for imp in [ConvImpl::Native, ConvImpl::Gemm, ConvImpl::Hybrid, ConvImpl::Auto] {
+            dev.seed(7);
+            let conv = Conv3x3::new(4, 3, 2, true, imp, &dev);
+            let xg = x.clone().require_grad();
+            let y = conv.forward(xg.clone());
+            let g = (y.clone() * proj.clone()).sum().backward();
+            let (Some(gw), Some(gx)) = (conv.weight.val().grad(&g), xg.grad(&g)) else {
+                panic!("missing gradient for {imp:?}")
+            };
+            match &reference {
+                None => reference = Some((y.detach(), gw, gx)),
+                Some((y0, gw0, gx0)) => {
+                    assert!(max_abs_diff(y.detach(), y0.clone()) < 1e-4, "{imp:?} value");
+                    assert!(max_abs_diff(gw, gw0.clone()) < 1e-3, "{imp:?} weight grad");
+                    assert!(max_abs_diff(gx, gx0.clone()) < 1e-3, "{imp:?} input grad");
+                }
             }
         }
     }

@@ -106,3 +106,15 @@ fn invalid_architecture_is_rejected_not_panicking() {
     let err = DogmUNet::new(&arch, &Device::flex()).err().map(|e| e.to_string()).unwrap_or_default();
     assert!(err.contains("net.arch.dropout"), "{err}");
 }
+
+#[test]
+fn the_presets_net_sections_parse_and_validate() -> Result<(), Box<dyn std::error::Error>> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs");
+    for name in ["ci.toml", "quick.toml", "paper.toml"] {
+        let file = dogm_core::config::ConfigFile::load(&root.join(name))?;
+        let net: dogm_net::NetConfig = file.section("net")?;
+        net.validate()?;
+        assert_eq!(net.arch.history_len, 4, "{name}");
+    }
+    Ok(())
+}
