@@ -334,6 +334,25 @@ pub enum SynthError {
         #[source]
         source: std::io::Error,
     },
+    /// The `[synth]` config is invalid.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// A table, summary or image could not be encoded.
+    #[error("{path}: cannot encode: {message}")]
+    Encode {
+        /// The file being written.
+        path: PathBuf,
+        /// The encoder's message.
+        message: String,
+    },
+    /// The output location cannot hold a dataset (e.g. it is a file).
+    #[error("output {path}: {message}")]
+    OutDir {
+        /// The output directory.
+        path: PathBuf,
+        /// Why.
+        message: String,
+    },
 }
 
 /// DOGM filter problems. (Owned by the filter module.)

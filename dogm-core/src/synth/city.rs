@@ -460,7 +460,7 @@ impl City {
             Location::Boston => V2::new(300.0, 600.0),
             Location::Singapore => V2::new(250.0, 450.0),
         };
-        let mut make_roads = |rng: &mut SynthRng, start: f64| -> Vec<RoadLine> {
+        let make_roads = |rng: &mut SynthRng, start: f64| -> Vec<RoadLine> {
             let mut roads = Vec::with_capacity(n_roads);
             let mut c = start;
             for k in 0..n_roads {

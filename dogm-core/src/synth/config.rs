@@ -83,13 +83,13 @@ pub struct TrafficConfig {
     pub ego_turn_prob: f64,
     /// Desired speed range of other cars (m/s). Default [7, 14].
     pub car_speed_mps: [f64; 2],
-    /// Moving vehicles per km of lane. Default 9.
+    /// Moving vehicles per km of lane. Default 25.
     pub vehicles_per_lane_km: f64,
-    /// Share of parking-lane slots that hold a parked vehicle. Default 0.45.
+    /// Share of parking-lane slots that hold a parked vehicle. Default 0.25.
     pub parking_occupancy: f64,
     /// Probability that a block side has a parking lane. Default 0.6.
     pub parking_side_prob: f64,
-    /// Pedestrians per km of sidewalk. Default 40.
+    /// Pedestrians per km of sidewalk. Default 25.
     pub pedestrians_per_km: f64,
     /// Share of pedestrians standing (not walking) at the start; some start walking later.
     /// Default 0.25.
@@ -101,14 +101,14 @@ pub struct TrafficConfig {
     pub jaywalk_share: f64,
     /// Pedestrian walking speed range (m/s); drawn uniformly. Default [0.3, 1.6].
     pub pedestrian_speed_mps: [f64; 2],
-    /// Probability that a walking adult has a child next to it. Default 0.06.
+    /// Probability that a walking adult has a child next to it. Default 0.02.
     pub child_prob: f64,
-    /// Cyclists per km of road (both directions). Default 3.
+    /// Cyclists per km of road (both directions). Default 4.
     pub cyclists_per_km: f64,
     /// Cyclist speed range (m/s). Default [2.5, 6.5].
     pub cyclist_speed_mps: [f64; 2],
     /// Probability that a scene has a construction zone (barriers, cones, workers) next to the
-    /// ego route. Default 0.4.
+    /// ego route. Default 0.7.
     pub construction_prob: f64,
     /// Green time per traffic-light phase (s); each intersection draws its own in this range.
     /// Default [12, 22].
@@ -121,18 +121,18 @@ impl Default for TrafficConfig {
             ego_speed_mps: [8.0, 14.0],
             ego_turn_prob: 0.35,
             car_speed_mps: [7.0, 14.0],
-            vehicles_per_lane_km: 9.0,
-            parking_occupancy: 0.45,
+            vehicles_per_lane_km: 25.0,
+            parking_occupancy: 0.25,
             parking_side_prob: 0.6,
-            pedestrians_per_km: 40.0,
+            pedestrians_per_km: 25.0,
             standing_share: 0.25,
             sitting_share: 0.06,
             jaywalk_share: 0.15,
             pedestrian_speed_mps: [0.3, 1.6],
-            child_prob: 0.06,
-            cyclists_per_km: 3.0,
+            child_prob: 0.02,
+            cyclists_per_km: 4.0,
             cyclist_speed_mps: [2.5, 6.5],
-            construction_prob: 0.4,
+            construction_prob: 0.7,
             green_s: [12.0, 22.0],
         }
     }
@@ -155,14 +155,17 @@ pub struct RadarModelConfig {
     pub pfa: f64,
     /// Detection probability cap for pedestrians (spec §6: 0.5). Default 0.5.
     pub pedestrian_pd_cap: f64,
+    /// Returns whose measured (fluctuated) RCS is below this are not reported (dBsm); real
+    /// sweeps have none below −5 (spec §2). Default −5.
+    pub rcs_floor_dbsm: f64,
     /// Detection probability factor for a point hidden behind a nearer object (returns via
-    /// multipath under vehicles). Default 0.04.
+    /// multipath under vehicles). Default 0.1.
     pub occluded_pd_factor: f64,
-    /// Mean RCS of a building facade scatterer (dBsm). Default 5.
+    /// Mean RCS of a building facade scatterer (dBsm). Default 4.
     pub facade_rcs_dbsm: f64,
     /// Spread of facade scatterer RCS (dB). Default 5.
     pub facade_rcs_sd_db: f64,
-    /// Spacing of facade/wall scatterers (m). Default 1.5.
+    /// Spacing of facade/wall scatterers (m). Default 1.0.
     pub facade_spacing_m: f64,
     /// Facade return falls off as `cos(incidence)^k` in power; this is `k`. Default 2.
     pub facade_incidence_exponent: f64,
@@ -180,11 +183,11 @@ pub struct RadarModelConfig {
     /// Micro-Doppler of pedestrians: extra radial velocity σ (m/s). Default 0.3.
     pub pedestrian_micro_doppler_mps: f64,
     /// Two returns closer than this in range (m) and [`Self::merge_azimuth_deg`] in azimuth are
-    /// one cluster (the stronger survives). Default 0.8.
+    /// one cluster (the stronger survives). Default 0.4 (near range resolution 0.39 m).
     pub merge_range_m: f64,
-    /// Azimuth separation for merging (deg). Default 1.5.
+    /// Azimuth separation for merging (deg). Default 1.0.
     pub merge_azimuth_deg: f64,
-    /// Mean number of clutter (false) clusters per sweep (Poisson). Default 8.
+    /// Mean number of clutter (false) clusters per sweep (Poisson). Default 6.
     pub clutter_per_sweep: f64,
     /// Probability per sweep of a 4-bounce ghost of a mover that has a reflector within 15 m.
     /// Default 0.1.
@@ -196,17 +199,17 @@ pub struct RadarModelConfig {
     pub stationary_candidate_share: f64,
     /// Share of moving clusters with `ambig_state` 1 (ambiguous). Default 0.3.
     pub mover_ambiguous_share: f64,
-    /// Share of returns near the FOV edge (|az| > 50°) flagged out-of-FOV (0x07). Default 0.1.
+    /// Share of returns near the FOV edge (|az| > 50°) flagged out-of-FOV (0x07). Default 0.4.
     pub edge_invalid_share: f64,
-    /// Share of low-RCS returns (≤ −0.5 dBsm) flagged 0x04 (low RCS). Default 0.6.
+    /// Share of low-RCS returns (≤ −0.5 dBsm) flagged 0x04 (low RCS). Default 0.5.
     pub low_rcs_invalid_share: f64,
     /// Share of secondary returns of an object (not its strongest) flagged 0x09 (high child
-    /// probability). Default 0.25.
+    /// probability). Default 0.55.
     pub child_invalid_share: f64,
     /// Share of stationary returns with a stronger stationary return within 3 m flagged 0x0b
-    /// (no local maximum). Default 0.25.
+    /// (no local maximum). Default 0.45.
     pub no_local_max_share: f64,
-    /// Share of merged clusters flagged 0x10 (high multi-target probability). Default 0.5.
+    /// Share of merged clusters flagged 0x10 (high multi-target probability). Default 0.8.
     pub multi_target_share: f64,
 }
 
@@ -219,10 +222,11 @@ impl Default for RadarModelConfig {
             far_ref_range_m: 200.0,
             pfa: 1e-6,
             pedestrian_pd_cap: 0.5,
-            occluded_pd_factor: 0.04,
-            facade_rcs_dbsm: 5.0,
+            rcs_floor_dbsm: -5.0,
+            occluded_pd_factor: 0.1,
+            facade_rcs_dbsm: 4.0,
             facade_rcs_sd_db: 5.0,
-            facade_spacing_m: 1.5,
+            facade_spacing_m: 1.0,
             facade_incidence_exponent: 2.0,
             sigma_range_near_m: 0.10,
             sigma_range_far_m: 0.40,
@@ -230,18 +234,18 @@ impl Default for RadarModelConfig {
             sigma_range_rate_mps: 0.12,
             range_rate_bias_mps: 0.15,
             pedestrian_micro_doppler_mps: 0.3,
-            merge_range_m: 0.8,
-            merge_azimuth_deg: 1.5,
-            clutter_per_sweep: 8.0,
+            merge_range_m: 0.4,
+            merge_azimuth_deg: 1.0,
+            clutter_per_sweep: 6.0,
             ghost_prob: 0.1,
             ghost_rcs_loss_db: 6.0,
             stationary_candidate_share: 0.33,
             mover_ambiguous_share: 0.3,
-            edge_invalid_share: 0.1,
-            low_rcs_invalid_share: 0.6,
-            child_invalid_share: 0.25,
-            no_local_max_share: 0.25,
-            multi_target_share: 0.5,
+            edge_invalid_share: 0.4,
+            low_rcs_invalid_share: 0.5,
+            child_invalid_share: 0.55,
+            no_local_max_share: 0.45,
+            multi_target_share: 0.8,
         }
     }
 }
@@ -469,6 +473,9 @@ impl RadarModelConfig {
         }
         probability("radar.pedestrian_pd_cap", self.pedestrian_pd_cap)?;
         probability("radar.occluded_pd_factor", self.occluded_pd_factor)?;
+        if !self.rcs_floor_dbsm.is_finite() {
+            return Err(invalid("radar.rcs_floor_dbsm", "must be finite"));
+        }
         if !self.facade_rcs_dbsm.is_finite() {
             return Err(invalid("radar.facade_rcs_dbsm", "must be finite"));
         }

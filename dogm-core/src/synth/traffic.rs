@@ -19,14 +19,18 @@ use rand::Rng;
 use rand_distr::{Distribution, Poisson, StandardNormal};
 
 use super::city::{
-    Axis, BlockKind, City, Edge, Light, PARKING_W, STOP_LINE_SETBACK, Turn,
+    Axis, BlockKind, City, Edge, Light, PARKING_W, Turn,
 };
-use super::config::{SynthConfig, TrafficConfig};
+use super::config::SynthConfig;
 use super::geometry::{OrientedBox, Path, V2, perp, unit, wrap_angle};
 use super::rng::SynthRng;
 
 /// Simulation step (s).
 pub const SIM_DT_S: f64 = 0.05;
+
+/// Distance from the ego's rear axle (ego frame origin) to the centre of its footprint (m):
+/// footprint x ∈ [−0.67, 3.41] (spec radar-sim §3).
+pub const EGO_REAR_AXLE_TO_CENTER_M: f64 = 1.37;
 
 /// A standard normal draw.
 pub fn std_normal(rng: &mut SynthRng) -> f64 {
@@ -743,7 +747,6 @@ impl Region {
 
 struct Builder<'a> {
     city: &'a City,
-    tcfg: &'a TrafficConfig,
     agents: Vec<Agent>,
     movers: Vec<Mover>,
 }
@@ -919,7 +922,6 @@ pub fn simulate(
     let span = t_end_s - t_start_s;
     let mut b = Builder {
         city,
-        tcfg,
         agents: Vec::new(),
         movers: Vec::new(),
     };
@@ -997,13 +999,13 @@ pub fn simulate(
                 }
                 taken.push(along);
                 let x: f64 = pop_rng.random();
-                let class = if x < 0.83 {
+                let class = if x < 0.76 {
                     Class::Car
-                } else if x < 0.90 {
+                } else if x < 0.92 {
                     Class::Truck
-                } else if x < 0.935 {
+                } else if x < 0.965 {
                     Class::BusRigid
-                } else if x < 0.94 {
+                } else if x < 0.97 {
                     Class::BusBendy
                 } else {
                     Class::Motorcycle
@@ -1050,6 +1052,109 @@ pub fn simulate(
         }
     }
 
+    // --- Construction zones in the parking lane beside the ego route (barrier row, cone taper,
+    // workers, a construction vehicle). Placed before the parked cars, which avoid them.
+    let mut zones: Vec<OrientedBox> = Vec::new();
+    let n_zones = if pop_rng.random_bool(tcfg.construction_prob) {
+        1 + pop_rng.random_bool(0.5) as usize
+    } else {
+        0
+    };
+    for _ in 0..n_zones {
+        let s_zone = pop_rng.random_range(20.0..(reach * 0.7).max(30.0));
+        let pp = b.movers[0].path.at(s_zone);
+        let d = unit(pp.heading);
+        let axis = if d.x.abs() > 0.95 {
+            Axis::X
+        } else if d.y.abs() > 0.95 {
+            Axis::Y
+        } else {
+            continue;
+        };
+        let roads = match axis {
+            Axis::X => &city.ew,
+            Axis::Y => &city.ns,
+        };
+        let lat = |r: &super::city::RoadLine| match axis {
+            Axis::X => (pp.pos.y - r.coord).abs(),
+            Axis::Y => (pp.pos.x - r.coord).abs(),
+        };
+        let Some(road) = (0..roads.len()).min_by(|&i, &j| lat(&roads[i]).total_cmp(&lat(&roads[j])))
+        else {
+            continue;
+        };
+        let rl = roads[road].clone();
+        let d = axis.dir_vec(if (match axis { Axis::X => d.x, Axis::Y => d.y }) > 0.0 { 1 } else { -1 });
+        let n_side = city.drive_normal(d);
+        let zone_len = pop_rng.random_range(15.0..35.0);
+        let start = city.centre_point(axis, road, City::along(axis, pp.pos)) + n_side * rl.parking_offset();
+        // Keep the zone between intersections.
+        let end = start + d * zone_len;
+        if city.on_road(start + n_side * (rl.curb() + 1.0))
+            || city.on_road(end + n_side * (rl.curb() + 1.0))
+        {
+            continue;
+        }
+        let heading = d.y.atan2(d.x);
+        zones.push(OrientedBox {
+            center: start + d * (zone_len / 2.0),
+            yaw: heading,
+            length: zone_len + 6.0,
+            width: PARKING_W,
+        });
+        let mut u = 0.0;
+        while u < zone_len {
+            let size = Class::Barrier.sample_size(pop_rng);
+            b.push_agent(
+                Class::Barrier,
+                size,
+                Role::Static,
+                Track::fixed(start + d * (u + size[0] / 2.0), heading + std::f64::consts::FRAC_PI_2),
+                pop_rng,
+            );
+            u += size[0] + 0.15;
+        }
+        let mut u = -10.0;
+        while u < zone_len + 3.0 {
+            // The taper: cones move from the curb side to the lane edge.
+            let w = ((u + 10.0) / 10.0).clamp(0.0, 1.0);
+            let p = start + d * u - n_side * (PARKING_W / 2.0 * w);
+            let size = Class::TrafficCone.sample_size(pop_rng);
+            b.push_agent(Class::TrafficCone, size, Role::Static, Track::fixed(p, 0.0), pop_rng);
+            u += pop_rng.random_range(3.5..6.0);
+        }
+        if pop_rng.random_bool(0.6) {
+            let size = Class::Construction.sample_size(pop_rng);
+            let p = start + d * (zone_len / 2.0) + n_side * (PARKING_W / 2.0 + size[0] / 2.0);
+            let id = b.push_agent(Class::Construction, size, Role::Parked, Track::fixed(p, heading), pop_rng);
+            b.agents[id].ridden = false;
+        }
+        for _ in 0..pop_rng.random_range(1..=2) {
+            let p = start + d * pop_rng.random_range(0.0..zone_len) + n_side * (PARKING_W / 2.0 + 0.6);
+            if pop_rng.random_bool(0.5) {
+                let size = Class::Worker.sample_size(pop_rng);
+                b.push_agent(
+                    Class::Worker,
+                    size,
+                    Role::Static,
+                    Track::fixed(p, pop_rng.random_range(-3.1..3.1)),
+                    pop_rng,
+                );
+            } else {
+                let q = p + d * pop_rng.random_range(-6.0..6.0);
+                let v0 = pop_rng.random_range(0.3..0.9);
+                b.add_walker(
+                    Class::Worker,
+                    vec![p, q, p, q, p],
+                    Vec::new(),
+                    vec![(q, pop_rng.random_range(1.0..5.0))],
+                    v0,
+                    pop_rng,
+                );
+            }
+        }
+    }
+
     // --- Parked vehicles in parking lanes, bins, bicycle racks.
     for e in edges_in(city, &parked_region) {
         let r = city.road(e.axis, e.road).clone();
@@ -1062,11 +1167,11 @@ pub fn simulate(
             let end = (bnd - sgn * 5.0) * sgn;
             while u < end {
                 let x: f64 = pop_rng.random();
-                let class = if x < 0.9 {
+                let class = if x < 0.80 {
                     Class::Car
                 } else if x < 0.95 {
                     Class::Truck
-                } else if x < 0.96 {
+                } else if x < 0.98 {
                     Class::Trailer
                 } else {
                     Class::Motorcycle
@@ -1080,9 +1185,11 @@ pub fn simulate(
                 if u + size[1] > end {
                     break;
                 }
-                if pop_rng.random_bool(tcfg.parking_occupancy) {
-                    let p = city.centre_point(e.axis, e.road, centre_along)
-                        + n_side * (r.parking_offset() + 0.1 * std_normal(pop_rng));
+                let p = city.centre_point(e.axis, e.road, centre_along)
+                    + n_side * (r.parking_offset() + 0.1 * std_normal(pop_rng));
+                if pop_rng.random_bool(tcfg.parking_occupancy)
+                    && !zones.iter().any(|z| z.contains(p))
+                {
                     let yaw = d.y.atan2(d.x) + 0.03 * std_normal(pop_rng);
                     let id = b.push_agent(class, size, Role::Parked, Track::fixed(p, yaw), pop_rng);
                     b.agents[id].ridden = false;
@@ -1091,7 +1198,7 @@ pub fn simulate(
             }
         }
         // Bins on the curb.
-        if pop_rng.random_bool(0.25) {
+        if pop_rng.random_bool(0.15) {
             for _ in 0..pop_rng.random_range(1..=3) {
                 let along = a + (bnd - a) * pop_rng.random_range(0.1..0.9);
                 let p = city.centre_point(e.axis, e.road, along) + n_side * (r.curb() + 0.5);
@@ -1106,7 +1213,7 @@ pub fn simulate(
             }
         }
         // A bicycle rack with parked bicycles on the sidewalk.
-        if pop_rng.random_bool(0.08) {
+        if pop_rng.random_bool(0.02) {
             let along = a + (bnd - a) * pop_rng.random_range(0.2..0.8);
             let p = city.centre_point(e.axis, e.road, along)
                 + n_side * (r.curb() + r.sidewalk_w * 0.6);
@@ -1161,76 +1268,6 @@ pub fn simulate(
             }
             y += if row % 2 == 0 { 5.2 } else { 7.0 };
             row += 1;
-        }
-    }
-
-    // --- Construction zone next to the ego route.
-    if pop_rng.random_bool(tcfg.construction_prob) {
-        let s_zone = pop_rng.random_range(30.0..(reach * 0.6).max(40.0));
-        let pp = b.movers[0].path.at(s_zone);
-        let d = unit(pp.heading);
-        let n_side = city.drive_normal(d);
-        // Snap to the parking lane of the ego's road.
-        let zone_len = pop_rng.random_range(14.0..30.0);
-        let base = pp.pos + n_side * 3.0;
-        let mut u = 0.0;
-        while u < zone_len {
-            let p = base + d * u;
-            if !city.on_road(p) {
-                break;
-            }
-            let size = Class::Barrier.sample_size(pop_rng);
-            b.push_agent(
-                Class::Barrier,
-                size,
-                Role::Static,
-                Track::fixed(p, pp.heading + std::f64::consts::FRAC_PI_2),
-                pop_rng,
-            );
-            u += size[0] + 0.2;
-        }
-        let mut u = -8.0;
-        while u < zone_len + 4.0 {
-            let p = base - n_side * 1.2 + d * u;
-            let size = Class::TrafficCone.sample_size(pop_rng);
-            b.push_agent(Class::TrafficCone, size, Role::Static, Track::fixed(p, 0.0), pop_rng);
-            u += pop_rng.random_range(2.5..4.0);
-        }
-        let cv = base + n_side * 1.5 + d * (zone_len / 2.0);
-        if !city.on_road(cv) || pop_rng.random_bool(0.5) {
-            let size = Class::Construction.sample_size(pop_rng);
-            let id = b.push_agent(
-                Class::Construction,
-                size,
-                Role::Parked,
-                Track::fixed(base + d * (zone_len / 2.0) + n_side * 0.5, pp.heading),
-                pop_rng,
-            );
-            b.agents[id].ridden = false;
-        }
-        for _ in 0..pop_rng.random_range(1..=3) {
-            let p = base + n_side * 0.8 + d * pop_rng.random_range(0.0..zone_len);
-            if pop_rng.random_bool(0.5) {
-                let size = Class::Worker.sample_size(pop_rng);
-                b.push_agent(
-                    Class::Worker,
-                    size,
-                    Role::Static,
-                    Track::fixed(p, pop_rng.random_range(-3.1..3.1)),
-                    pop_rng,
-                );
-            } else {
-                let q = p + d * pop_rng.random_range(-6.0..6.0);
-                let v0 = pop_rng.random_range(0.3..0.9);
-                b.add_walker(
-                    Class::Worker,
-                    vec![p, q, p, q, p],
-                    Vec::new(),
-                    vec![(q, pop_rng.random_range(1.0..5.0))],
-                    v0,
-                    pop_rng,
-                );
-            }
         }
     }
 
@@ -1310,6 +1347,11 @@ pub fn simulate(
     let mut agents = b.agents;
     let mut movers = b.movers;
     run_sim(city, &mut agents, &mut movers, t_start_s, t_end_s, beh_rng);
+    // The ego's recorded position is its rear-axle midpoint (the nuScenes ego frame origin),
+    // 1.37 m behind the centre of its footprint (spec radar-sim §3).
+    for st in &mut agents[0].track.states {
+        st.pos -= unit(st.yaw) * EGO_REAR_AXLE_TO_CENTER_M;
+    }
     // Children follow their adult 0.7 m to its left.
     let _ = beh_rng;
     for k in 0..agents.len() {
