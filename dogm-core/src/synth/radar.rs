@@ -699,7 +699,7 @@ pub fn simulate_sweep(
             // half-width.
             let to_c = n.fp.center - surface;
             let depth = rng
-                .random_range(0.2..0.7)
+                .random_range(0.2_f64..0.7)
                 .min(ag.size[0] / 2.0)
                 .min(to_c.norm());
             let p = surface + to_c / to_c.norm().max(1e-9) * depth;
