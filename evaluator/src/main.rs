@@ -10,22 +10,19 @@
 //! `results.md`, `results.json`, `detections.json` (nuScenes submission format) and
 //! `config.toml` into the output directory (`[eval].out_dir` unless `--out`).
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, bail};
 use clap::Parser;
 use dogm_core::config::ConfigFile;
-use dogm_core::dataset::{DatasetConfig, NuScenes, scene_keyframes, split_scenes};
-use dogm_core::filter::{DetectedObject, DogmConfig};
+use dogm_core::dataset::{DatasetConfig, NuScenes, split_scenes};
+use dogm_core::filter::DogmConfig;
 use dogm_core::grid::GridSpec;
 use dogm_net::{DeviceChoice, NetCorrector};
-use evaluator::{
-    EvalConfig, EvalSetup, GtObject, KeyframeGt, KeyframeRun, Method, PredObject, RunError,
-    SceneGt, evaluate, markdown, write_outputs,
-};
+use evaluator::runner::{RunSettings, evaluate_dataset};
+use evaluator::{EvalConfig, EvalSetup, markdown, write_outputs};
 use labeler::LabelerConfig;
-use labeler::drive::{DriveOptions, annotation_box, run_scene};
 
 /// Tables II–IV of Ronecker et al. 2024 for the baseline DOGM (and the hybrid with --checkpoint).
 #[derive(Debug, Parser)]
@@ -49,9 +46,13 @@ struct Cli {
     /// Evaluate only the first N scenes.
     #[arg(long)]
     max_scenes: Option<usize>,
-    /// Network checkpoint directory: also evaluate the hybrid.
+    /// Network checkpoint directory for the hybrid (default: the newest stage checkpoint of the
+    /// trainer's run directory `[train].out_dir`, if there is one).
     #[arg(long)]
     checkpoint: Option<PathBuf>,
+    /// Evaluate the baseline only, even if a trained checkpoint exists.
+    #[arg(long, conflicts_with = "checkpoint")]
+    baseline_only: bool,
     /// Backend for the network: flex | ndarray | wgpu.
     #[arg(long, default_value = "flex")]
     device: String,
@@ -84,16 +85,35 @@ fn main() {
     }
 }
 
-fn pred_object(o: &DetectedObject) -> PredObject {
-    PredObject {
-        center_m: o.position_world_m,
-        velocity_mps: [
-            f64::from(o.velocity_world_mps[0]),
-            f64::from(o.velocity_world_mps[1]),
-        ],
-        score: f64::from(o.confidence),
-        class: None,
-    }
+/// `[train].out_dir` of the config (the trainer's run directory; default `runs/quick`).
+fn train_out_dir(file: &ConfigFile) -> PathBuf {
+    let dir = file
+        .table
+        .get("train")
+        .and_then(|t| t.get("out_dir"))
+        .and_then(|v| v.as_str())
+        .unwrap_or("runs/quick");
+    PathBuf::from(dir)
+}
+
+/// The newest completed stage checkpoint of a trainer run directory, from its `progress.json`
+/// (the trainer writes it atomically after each checkpoint, so it never names a partial one).
+fn newest_checkpoint(run_dir: &Path) -> anyhow::Result<Option<PathBuf>> {
+    let path = run_dir.join("progress.json");
+    let text = match std::fs::read_to_string(&path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(None),
+        Err(e) => return Err(e).with_context(|| format!("reading {}", path.display())),
+    };
+    let v: serde_json::Value =
+        serde_json::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+    let name = v
+        .get("stages")
+        .and_then(|s| s.as_array())
+        .and_then(|s| s.last())
+        .and_then(|s| s.get("checkpoint"))
+        .and_then(|c| c.as_str());
+    Ok(name.map(|n| run_dir.join(n)))
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -131,19 +151,32 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         .clone()
         .unwrap_or_else(|| PathBuf::from(&eval_cfg.out_dir));
 
-    // The network first: a checkpoint that does not load fails before any long run.
-    let mut corrector = match &cli.checkpoint {
+    // The checkpoint: --checkpoint, else the newest stage of the trainer's run directory
+    // (unless --baseline-only). The network loads first, so a bad checkpoint fails before any
+    // long run.
+    let checkpoint = match (&cli.checkpoint, cli.baseline_only) {
+        (Some(dir), _) => Some(dir.clone()),
+        (None, true) => None,
+        (None, false) => {
+            let run_dir = train_out_dir(&file);
+            let found = newest_checkpoint(&run_dir)?;
+            match &found {
+                Some(dir) => eprintln!("evaluator: hybrid with the newest checkpoint {}", dir.display()),
+                None => eprintln!(
+                    "evaluator: no trained checkpoint in {} (run `cargo run --release -p trainer` first, or pass --checkpoint DIR); evaluating the baseline only",
+                    run_dir.display()
+                ),
+            }
+            found
+        }
+    };
+    let mut corrector = match &checkpoint {
         None => None,
         Some(dir) => {
-            let device = DeviceChoice::ALL
-                .into_iter()
-                .find(|d| d.name() == cli.device)
-                .with_context(|| {
-                    format!(
-                        "unknown --device {:?} (known: flex, ndarray, wgpu)",
-                        cli.device
-                    )
-                })?;
+            let device: DeviceChoice = cli
+                .device
+                .parse()
+                .with_context(|| format!("--device {:?}", cli.device))?;
             let c = NetCorrector::from_checkpoint(dir, grid, dogm_cfg.history_len, device)
                 .with_context(|| format!("loading checkpoint {}", dir.display()))?;
             Some(c)
@@ -184,34 +217,8 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             eval_cfg.split
         );
     }
-    let mut scenes = Vec::with_capacity(names.len());
-    for n in &names {
-        let kfs = scene_keyframes(&db, n).with_context(|| format!("keyframes of {n}"))?;
-        scenes.push(SceneGt {
-            name: n.clone(),
-            keyframes: kfs
-                .iter()
-                .map(|k| KeyframeGt {
-                    sample_token: k.token.clone(),
-                    timestamp_us: k.timestamp_us,
-                    objects: k
-                        .annotations
-                        .iter()
-                        .map(|a| {
-                            let b = annotation_box(a);
-                            GtObject {
-                                footprint: b.footprint,
-                                num_pts: Some(b.num_pts),
-                            }
-                        })
-                        .collect(),
-                })
-                .collect(),
-        });
-    }
-
     let with_hybrid = corrector.is_some();
-    let runs_total = scenes.len() * if with_hybrid { 2 } else { 1 };
+    let runs_total = names.len() * if with_hybrid { 2 } else { 1 };
     let bar = indicatif::ProgressBar::new(runs_total as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -237,43 +244,21 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         ),
     };
     let cycle_cfg = dataset.cycle_config();
-    let results = evaluate(
+    let results = evaluate_dataset(
+        &db,
+        &names,
         &setup,
-        &scenes,
-        with_hybrid,
-        |scene, method| -> Result<_, RunError> {
-            bar.set_message(format!("{} {}", scene.name, method.name()));
-            let c: Option<&mut dyn dogm_core::corrector::Corrector> = match (method, &mut corrector)
-            {
-                (Method::Hybrid, Some(c)) => Some(c),
-                _ => None,
-            };
-            let snaps = run_scene(
-                &db,
-                &scene.name,
-                &cycle_cfg,
-                grid,
-                &params,
-                dogm_cfg.seed,
-                c,
-                DriveOptions {
-                    objects: true,
-                    ..DriveOptions::default()
-                },
-                |_, _| {},
-            )?;
+        RunSettings {
+            cycle_cfg: &cycle_cfg,
+            params: &params,
+            seed: dogm_cfg.seed,
+        },
+        corrector
+            .as_mut()
+            .map(|c| c as &mut dyn dogm_core::corrector::Corrector),
+        |scene, method| {
+            bar.set_message(format!("{scene} {}", method.name()));
             bar.inc(1);
-            Ok(snaps
-                .into_iter()
-                .map(|s| KeyframeRun {
-                    sample_token: s.sample_token,
-                    ego: s.ego,
-                    spec: grid,
-                    frame: s.frame,
-                    labels: s.labels,
-                    objects: s.objects.iter().map(pred_object).collect(),
-                })
-                .collect())
         },
     )?;
     bar.finish_and_clear();

@@ -101,8 +101,8 @@ pub fn evaluate_dataset(
                 run.seed,
                 c,
                 DriveOptions {
-                    keep_maps: false,
                     objects: true,
+                    ..DriveOptions::default()
                 },
                 |_, _| {},
             )?;
