@@ -114,8 +114,11 @@ def main():
         json.dump({"cases": wire}, f)
         path = f.name
     try:
-        out = subprocess.run(["cargo", "run", "-q", "-p", "evaluator", "--example", "ap_cases", "--", path],
-                             cwd=root, check=True, capture_output=True, text=True)
+        # AP_CASES_BIN: a prebuilt `ap_cases` example (e.g. target/debug/examples/ap_cases) instead
+        # of `cargo run`, which would rebuild with this package's feature set.
+        exe = os.environ.get("AP_CASES_BIN")
+        cmd = [exe, path] if exe else ["cargo", "run", "-q", "-p", "evaluator", "--example", "ap_cases", "--", path]
+        out = subprocess.run(cmd, cwd=root, check=True, capture_output=True, text=True)
     finally:
         os.unlink(path)
     ours = json.loads(out.stdout)["ap"]

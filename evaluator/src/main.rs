@@ -161,7 +161,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let run_dir = train_out_dir(&file);
             let found = newest_checkpoint(&run_dir)?;
             match &found {
-                Some(dir) => eprintln!("evaluator: hybrid with the newest checkpoint {}", dir.display()),
+                Some(dir) => eprintln!(
+                    "evaluator: hybrid with the newest checkpoint {}",
+                    dir.display()
+                ),
                 None => eprintln!(
                     "evaluator: no trained checkpoint in {} (run `cargo run --release -p trainer` first, or pass --checkpoint DIR); evaluating the baseline only",
                     run_dir.display()

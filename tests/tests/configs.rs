@@ -26,7 +26,10 @@ fn every_config_file_is_a_valid_run() {
         .filter_map(|p| p.file_name().map(|n| n.to_string_lossy().into_owned()))
         .collect();
     for expected in ["ci.toml", "paper.toml", "quick.toml"] {
-        assert!(names.iter().any(|n| n == expected), "configs/{expected} missing: {names:?}");
+        assert!(
+            names.iter().any(|n| n == expected),
+            "configs/{expected} missing: {names:?}"
+        );
     }
     for path in &files {
         let file = ConfigFile::load(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
@@ -37,14 +40,15 @@ fn every_config_file_is_a_valid_run() {
                 path.display()
             );
         }
-        let setup = RunSetup::from_file(file.clone())
-            .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+        let setup =
+            RunSetup::from_file(file.clone()).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         assert_eq!(setup.dogm.history_len, setup.net.arch.history_len);
         if file.table.contains_key("synth") {
             let s: SynthConfig = file
                 .section("synth")
                 .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-            s.validate().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            s.validate()
+                .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
         }
     }
 }
@@ -72,5 +76,8 @@ fn an_unknown_key_is_named() {
         .err()
         .map(|e| e.to_string())
         .unwrap_or_default();
-    assert!(msg.contains("epochs_per_stag") && msg.contains("ci.toml"), "{msg}");
+    assert!(
+        msg.contains("epochs_per_stag") && msg.contains("ci.toml"),
+        "{msg}"
+    );
 }

@@ -59,7 +59,9 @@ pub fn fnv1a(s: &str) -> u64 {
 pub fn segment_seed(seed: u64, stage: usize, scene: &str, segment: usize) -> u64 {
     let mut h = seed ^ 0x9e37_79b9_7f4a_7c15;
     for part in [stage as u64, fnv1a(scene), segment as u64] {
-        h = (h ^ part).wrapping_mul(0x0000_0100_0000_01b3).rotate_left(17);
+        h = (h ^ part)
+            .wrapping_mul(0x0000_0100_0000_01b3)
+            .rotate_left(17);
     }
     h
 }
@@ -98,11 +100,12 @@ pub fn scene_samples(
     let timestamps: Vec<i64> = cycles.iter().map(|c| c.timestamp_us).collect();
     let cells = ctx.spec.cells();
     let k = ctx.history_len;
-    let mut dogm = Dogm::new(ctx.spec, ctx.params.clone()).map_err(|source| TrainError::Filter {
-        scene: scene.to_owned(),
-        timestamp_us: 0,
-        source,
-    })?;
+    let mut dogm =
+        Dogm::new(ctx.spec, ctx.params.clone()).map_err(|source| TrainError::Filter {
+            scene: scene.to_owned(),
+            timestamp_us: 0,
+            source,
+        })?;
     let mut out = Vec::new();
     for (seg_idx, range) in crate::segments::segment_ranges(&timestamps, segment_s)
         .into_iter()
@@ -149,6 +152,11 @@ pub fn scene_samples(
             let gt = ctx
                 .labeler
                 .label_states(&ctx.spec, &frame, &labels, &boxes)?;
+            // A keyframe with no observed cell (the first cycle of a segment, before any
+            // evidence) carries no supervision: unknown never enters the loss.
+            if gt.labels.iter().all(|&l| l == 0) {
+                continue;
+            }
             out.push(Sample {
                 stack,
                 target: gt.labels,

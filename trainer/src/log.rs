@@ -41,7 +41,10 @@ impl MetricsLog {
         if let Ok(text) = std::fs::read_to_string(&path) {
             for line in text.lines().skip(1) {
                 let cols: Vec<&str> = line.split(',').collect();
-                let stage: usize = cols.first().and_then(|s| s.parse().ok()).unwrap_or(usize::MAX);
+                let stage: usize = cols
+                    .first()
+                    .and_then(|s| s.parse().ok())
+                    .unwrap_or(usize::MAX);
                 if stage > keep_stages || cols.len() < 13 {
                     continue;
                 }
@@ -120,11 +123,14 @@ impl MetricsLog {
 
 fn save_png(path: &Path, img: &image::RgbImage) -> Result<(), TrainError> {
     let mut bytes = Vec::new();
-    img.write_to(&mut std::io::Cursor::new(&mut bytes), image::ImageFormat::Png)
-        .map_err(|source| TrainError::Image {
-            path: path.to_path_buf(),
-            source,
-        })?;
+    img.write_to(
+        &mut std::io::Cursor::new(&mut bytes),
+        image::ImageFormat::Png,
+    )
+    .map_err(|source| TrainError::Image {
+        path: path.to_path_buf(),
+        source,
+    })?;
     dogm_core::io::write_atomic(path, &bytes).map_err(|source| TrainError::Io {
         path: path.to_path_buf(),
         source,

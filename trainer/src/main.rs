@@ -55,10 +55,14 @@ fn main() {
 
 fn main_inner(cli: Cli) -> anyhow::Result<()> {
     let started = Instant::now();
-    let file = ConfigFile::load(&cli.config)
-        .with_context(|| format!("loading config {} (pass --config FILE)", cli.config.display()))?;
-    let setup = RunSetup::from_file(file)
-        .with_context(|| format!("config {}", cli.config.display()))?;
+    let file = ConfigFile::load(&cli.config).with_context(|| {
+        format!(
+            "loading config {} (pass --config FILE)",
+            cli.config.display()
+        )
+    })?;
+    let setup =
+        RunSetup::from_file(file).with_context(|| format!("config {}", cli.config.display()))?;
     let opts = RunOptions {
         resume: cli.resume,
         overwrite: cli.overwrite,
@@ -66,7 +70,9 @@ fn main_inner(cli: Cli) -> anyhow::Result<()> {
         progress: !cli.quiet,
     };
     let summary = run(&setup, &opts)?;
-    println!("| stage | segment (s) | samples | loss | IoU free | IoU static | IoU dynamic | mIoU | dyn mAP | baseline IoU dyn | baseline dyn mAP | s (data+train+val) |");
+    println!(
+        "| stage | segment (s) | samples | loss | IoU free | IoU static | IoU dynamic | mIoU | dyn mAP | baseline IoU dyn | baseline dyn mAP | s (data+train+val) |"
+    );
     println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let f = |v: Option<f64>| v.map_or_else(|| "n/a".to_owned(), |v| format!("{:.1}", 100.0 * v));
     for s in &summary.progress.stages {

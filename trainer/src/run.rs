@@ -275,12 +275,23 @@ pub fn split_names(
 /// Runs (or resumes) the whole incremental training.
 pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError> {
     let out_dir = PathBuf::from(&setup.train.out_dir);
-    let mut progress = prepare_run_dir(&out_dir, setup, opts)?;
+    // The data first: a dataroot without the splits fails before the run directory is touched.
     let db = open_dataset(setup, opts.progress)?;
     let train_names = split_names(&db, setup, &setup.train.train_split, "train.train_split")?;
     let mut val_names = split_names(&db, setup, &setup.train.val_split, "train.val_split")?;
     if setup.train.max_val_scenes > 0 {
         val_names.truncate(setup.train.max_val_scenes);
+    }
+    let mut progress = prepare_run_dir(&out_dir, setup, opts)?;
+    if progress.stages.len() == setup.train.stages_s.len() {
+        if opts.progress {
+            eprintln!(
+                "trainer: {} already holds all {} stages of this config; nothing to do (--overwrite starts over)",
+                out_dir.display(),
+                progress.stages.len()
+            );
+        }
+        return Ok(RunSummary { out_dir, progress });
     }
     let labeler = Labeler::new(setup.labeler.clone())?;
     let device = setup.device.device()?;
@@ -320,13 +331,10 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
                 })
             })
             .collect();
-        let gen_bar = bar(
-            train_cycles,
-            &format!("stage {stage} data"),
-            opts.progress,
-        );
+        let gen_bar = bar(train_cycles, &format!("stage {stage} data"), opts.progress);
         gen_bar.set_message(format!("{segment_s} s segments"));
-        let mut samples = stage_samples(&ctx, &train_names, stage, segment_s, correctors, &gen_bar)?;
+        let mut samples =
+            stage_samples(&ctx, &train_names, stage, segment_s, correctors, &gen_bar)?;
         gen_bar.finish_and_clear();
         let cap = setup.train.max_samples_per_stage;
         if cap > 0 && samples.len() > cap {
@@ -397,11 +405,7 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
                 rand_pcg::Pcg64::seed_from_u64(mix(setup.train.seed, stage, 100 + epoch as u64));
             order.shuffle(&mut order_rng);
             let batches = order.chunks(setup.train.batch_size).count() as u64;
-            let ep_bar = bar(
-                batches,
-                &format!("stage {stage} ep {epoch}"),
-                opts.progress,
-            );
+            let ep_bar = bar(batches, &format!("stage {stage} ep {epoch}"), opts.progress);
             let mut loss_sum = 0.0f64;
             let mut n_batches = 0usize;
             for chunk in order.chunks(setup.train.batch_size) {
@@ -420,7 +424,15 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
                 } else {
                     crops.batch(&views, channels, side)?
                 };
-                let loss = state.step(&batch, setup.train.learning_rate)?;
+                let loss = match state.step(&batch, setup.train.learning_rate) {
+                    Ok(l) => l,
+                    // A crop of only unknown cells has nothing to learn from: skip it.
+                    Err(dogm_net::NetError::EmptyLoss) => {
+                        ep_bar.inc(1);
+                        continue;
+                    }
+                    Err(e) => return Err(e.into()),
+                };
                 loss_sum += f64::from(loss);
                 n_batches += 1;
                 steps_this_run += 1;
@@ -489,7 +501,9 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
         val_bar.finish_and_clear();
         let pick = |m: Method| results.methods.iter().find(|r| r.method == m.name());
         let (Some(base), Some(hyb)) = (pick(Method::Baseline), pick(Method::Hybrid)) else {
-            return Err(TrainError::Data("validation returned no hybrid results".into()));
+            return Err(TrainError::Data(
+                "validation returned no hybrid results".into(),
+            ));
         };
         let val_s = t_val.elapsed().as_secs_f64();
         let record = StageRecord {
@@ -566,19 +580,23 @@ fn prepare_run_dir(
     opts: &RunOptions,
 ) -> Result<Progress, TrainError> {
     let exists = out_dir.join("progress.json").exists() || out_dir.join("config.toml").exists();
+    let old = std::fs::read_to_string(out_dir.join("config.toml")).unwrap_or_default();
+    let same_config = !old.is_empty() && old == setup.file.text;
+    // A run directory of the same config is continued (a finished one is left as it is), so the
+    // README's main command can be run again; another config's run is never overwritten silently.
+    let resume = opts.resume || (exists && same_config && !opts.overwrite);
     if exists && opts.overwrite {
         std::fs::remove_dir_all(out_dir).map_err(io_err(out_dir))?;
-    } else if exists && !opts.resume {
+    } else if exists && !resume {
         return Err(TrainError::RunDir {
             path: out_dir.to_path_buf(),
-            message: "already holds a run; pass --resume to continue it or --overwrite to start over"
+            message: "already holds a run of another config; pass --overwrite to start over (or another [train] out_dir)"
                 .into(),
         });
     }
     std::fs::create_dir_all(out_dir).map_err(io_err(out_dir))?;
-    let progress = if opts.resume {
-        let old = std::fs::read_to_string(out_dir.join("config.toml")).unwrap_or_default();
-        if !old.is_empty() && old != setup.file.text {
+    let progress = if resume {
+        if !old.is_empty() && !same_config {
             return Err(TrainError::RunDir {
                 path: out_dir.to_path_buf(),
                 message: format!(

@@ -1,0 +1,215 @@
+//! End to end on a tiny synthetic dataset written in the nuScenes format: generate → train the
+//! incremental regime (3 short stages) → evaluate baseline and hybrid; and `--resume` after an
+//! interruption during stage 2 ends with the same stage-3 checkpoint as an uninterrupted run.
+
+use std::path::{Path, PathBuf};
+
+use dogm_core::config::ConfigFile;
+use dogm_core::dataset::NuScenes;
+use dogm_core::synth::SynthConfig;
+use evaluator::runner::{RunSettings, evaluate_dataset};
+use evaluator::{EvalSetup, Method};
+use trainer::TrainError;
+use trainer::run::{RunOptions, RunSetup, run};
+
+/// Five 3-s scenes: `synth-0004` is the val split, the others train.
+fn tiny_dataset(root: &Path) -> SynthConfig {
+    let cfg = SynthConfig {
+        name: "e2e".to_owned(),
+        scenes: 5,
+        seed: 3,
+        scene_duration_s: 3.0,
+        warmup_s: 2.0,
+        ..SynthConfig::default()
+    };
+    dogm_core::synth::generate(root, &cfg, false).expect("tiny synthetic dataset");
+    cfg
+}
+
+/// `configs/ci.toml` pointed at the tiny dataset, with three stages (1, 2, 3 s).
+fn config_text(root: &Path, version: &str, out_dir: &Path) -> String {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/ci.toml");
+    let mut table: toml::Table = std::fs::read_to_string(&path)
+        .expect("ci.toml")
+        .parse()
+        .expect("ci.toml parses");
+    let set = |t: &mut toml::Table, section: &str, key: &str, v: toml::Value| {
+        t.get_mut(section)
+            .and_then(|s| s.as_table_mut())
+            .unwrap_or_else(|| panic!("ci.toml has [{section}]"))
+            .insert(key.to_owned(), v);
+    };
+    set(
+        &mut table,
+        "dataset",
+        "dataroot",
+        toml::Value::String(root.display().to_string()),
+    );
+    set(
+        &mut table,
+        "dataset",
+        "version",
+        toml::Value::String(version.to_owned()),
+    );
+    set(
+        &mut table,
+        "train",
+        "out_dir",
+        toml::Value::String(out_dir.display().to_string()),
+    );
+    set(
+        &mut table,
+        "train",
+        "stages_s",
+        toml::Value::Array(vec![1.0.into(), 2.0.into(), 3.0.into()]),
+    );
+    set(&mut table, "train", "max_samples_per_stage", 4.into());
+    set(&mut table, "train", "batch_size", 2.into());
+    set(&mut table, "train", "epochs_per_stage", 1.into());
+    toml::to_string(&table).expect("serialises")
+}
+
+fn setup(text: &str, name: &str) -> RunSetup {
+    let file = ConfigFile::parse(text, Path::new(name)).expect("config parses");
+    RunSetup::from_file(file).expect("config is valid")
+}
+
+#[test]
+fn train_evaluate_and_resume() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    if let Ok(keep) = std::env::var("E2E_KEEP") {
+        // Debugging aid: keep the run directories.
+        let _ = std::fs::remove_dir_all(&keep);
+        std::fs::create_dir_all(&keep).expect("E2E_KEEP dir");
+    }
+    let tmp_path =
+        std::env::var("E2E_KEEP").map_or_else(|_| tmp.path().to_path_buf(), PathBuf::from);
+    let tmp_path = tmp_path.as_path();
+    let root = tmp_path.join("data");
+    let synth = tiny_dataset(&root);
+    let version = synth.version();
+
+    // Uninterrupted run.
+    let full_dir = tmp_path.join("full");
+    let full = setup(&config_text(&root, &version, &full_dir), "full.toml");
+    let summary = run(&full, &RunOptions::default()).expect("uninterrupted run");
+    assert_eq!(summary.progress.stages.len(), 3);
+    for name in [
+        "config.toml",
+        "metrics.csv",
+        "loss.png",
+        "val_iou.png",
+        "progress.json",
+    ] {
+        assert!(
+            full_dir.join(name).is_file(),
+            "{name} missing in the run directory"
+        );
+    }
+    for stage in 1..=3 {
+        let dir = full_dir.join(format!("stage-{stage:02}"));
+        for f in ["config.json", "metadata.json", "model.safetensors"] {
+            assert!(dir.join(f).is_file(), "stage {stage}: {f} missing");
+        }
+    }
+
+    // Interrupted during stage 2 (stage 1 = 2 steps: 4 samples, batch 2, 1 epoch), resumed.
+    let res_dir = tmp_path.join("resumed");
+    let text = config_text(&root, &version, &res_dir);
+    let interrupted = setup(&text, "resumed.toml");
+    let err = run(
+        &interrupted,
+        &RunOptions {
+            interrupt_after_steps: Some(3),
+            ..RunOptions::default()
+        },
+    )
+    .err();
+    assert!(
+        matches!(err, Some(TrainError::Interrupted { steps: 3 })),
+        "{err:?}"
+    );
+    assert!(res_dir.join("stage-01").is_dir());
+    assert!(
+        !res_dir.join("stage-02").exists(),
+        "no half-written stage 2"
+    );
+    let resumed = run(
+        &setup(&text, "resumed.toml"),
+        &RunOptions {
+            resume: true,
+            ..RunOptions::default()
+        },
+    )
+    .expect("resumed run");
+    assert_eq!(resumed.progress.stages.len(), 3);
+    // flex on the CPU is deterministic for a fixed thread count: the resumed run must equal the
+    // uninterrupted one bit for bit (weights and validation metrics).
+    let device = full.device.device().expect("device");
+    let side = full.grid.side();
+    let channels = 4 * full.net.arch.history_len;
+    let probe: Vec<f32> = (0..channels * side * side)
+        .map(|i| ((i * 37 % 101) as f32) / 101.0)
+        .collect();
+    for stage in 1..=3 {
+        let name = format!("stage-{stage:02}");
+        let logits = |dir: &Path| {
+            let ck =
+                dogm_net::load_checkpoint(&dir.join(&name), &device).expect("checkpoint loads");
+            ck.model
+                .logits_host(&probe, 1, side, &device)
+                .expect("forward")
+        };
+        let (a, b) = (logits(&full_dir), logits(&res_dir));
+        let same = a.len() == b.len() && a.iter().zip(&b).all(|(x, y)| x.to_bits() == y.to_bits());
+        assert!(
+            same,
+            "{name}: logits differ between the uninterrupted and the resumed run"
+        );
+    }
+    let (a, b) = (&summary.progress.stages[2], &resumed.progress.stages[2]);
+    assert_eq!(a.val_iou, b.val_iou);
+    assert_eq!(a.val_dynamic_map.to_bits(), b.val_dynamic_map.to_bits());
+    assert_eq!(a.train_loss.to_bits(), b.train_loss.to_bits());
+
+    // The evaluator scores baseline and hybrid with the newest checkpoint.
+    let db = NuScenes::load(&root, &version).expect("dataset loads");
+    let loaded = dogm_net::load_checkpoint(
+        &full_dir.join("stage-03"),
+        &full.device.device().expect("device"),
+    )
+    .expect("checkpoint loads");
+    let mut corrector = dogm_net::NetCorrector::new(
+        loaded.model,
+        full.grid,
+        full.device.device().expect("device"),
+    );
+    let eval_setup = EvalSetup {
+        grid: full.grid,
+        eval: full.eval.clone(),
+        labeler: full.labeler.clone(),
+        config_text: full.file.text.clone(),
+        dataset: version.clone(),
+    };
+    let cycle_cfg = full.dataset.cycle_config();
+    let results = evaluate_dataset(
+        &db,
+        &["synth-0004".to_owned()],
+        &eval_setup,
+        RunSettings {
+            cycle_cfg: &cycle_cfg,
+            params: &full.params,
+            seed: full.dogm.seed,
+        },
+        Some(&mut corrector),
+        |_, _| {},
+    )
+    .expect("evaluation");
+    let names: Vec<&str> = results.methods.iter().map(|m| m.method.as_str()).collect();
+    assert_eq!(names, [Method::Baseline.name(), Method::Hybrid.name()]);
+    assert!(results.keyframes > 0);
+    let md = evaluator::markdown(&results);
+    for table in ["Table II", "Table III", "Table IV"] {
+        assert!(md.contains(table), "{table} missing from the report");
+    }
+}
