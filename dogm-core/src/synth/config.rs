@@ -101,7 +101,8 @@ pub struct TrafficConfig {
     pub jaywalk_share: f64,
     /// Pedestrian walking speed range (m/s); drawn uniformly. Default [0.3, 1.6].
     pub pedestrian_speed_mps: [f64; 2],
-    /// Probability that a walking adult has a child next to it. Default 0.02.
+    /// Probability that a walking adult has a child next to it. Default 0.08 (a design choice:
+    /// high enough that every 10-scene dataset has child pedestrians).
     pub child_prob: f64,
     /// Cyclists per km of road (both directions). Default 4.
     pub cyclists_per_km: f64,
@@ -129,7 +130,7 @@ impl Default for TrafficConfig {
             sitting_share: 0.06,
             jaywalk_share: 0.15,
             pedestrian_speed_mps: [0.3, 1.6],
-            child_prob: 0.02,
+            child_prob: 0.08,
             cyclists_per_km: 4.0,
             cyclist_speed_mps: [2.5, 6.5],
             construction_prob: 0.7,
@@ -261,7 +262,10 @@ fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(invalid(key, format!("must be positive and finite, got {v}")))
+        Err(invalid(
+            key,
+            format!("must be positive and finite, got {v}"),
+        ))
     }
 }
 
@@ -277,7 +281,10 @@ fn probability(key: &str, v: f64) -> Result<(), ConfigError> {
     if (0.0..=1.0).contains(&v) {
         Ok(())
     } else {
-        Err(invalid(key, format!("must be a probability in [0, 1], got {v}")))
+        Err(invalid(
+            key,
+            format!("must be a probability in [0, 1], got {v}"),
+        ))
     }
 }
 
@@ -287,7 +294,10 @@ fn range(key: &str, r: [f64; 2]) -> Result<(), ConfigError> {
     } else {
         Err(invalid(
             key,
-            format!("must be [lo, hi] with 0 < lo ≤ hi, got [{}, {}]", r[0], r[1]),
+            format!(
+                "must be [lo, hi] with 0 < lo ≤ hi, got [{}, {}]",
+                r[0], r[1]
+            ),
         ))
     }
 }
@@ -314,10 +324,7 @@ impl SynthConfig {
         {
             return Err(invalid(
                 "name",
-                format!(
-                    "must be 1–40 characters of [a-z0-9-], got {:?}",
-                    self.name
-                ),
+                format!("must be 1–40 characters of [a-z0-9-], got {:?}", self.name),
             ));
         }
         if self.scenes == 0 || self.scenes > 9999 {
@@ -372,7 +379,10 @@ impl SynthConfig {
         }
         non_negative("warmup_s", self.warmup_s)?;
         if self.warmup_s > 60.0 {
-            return Err(invalid("warmup_s", format!("must be ≤ 60, got {}", self.warmup_s)));
+            return Err(invalid(
+                "warmup_s",
+                format!("must be ≤ 60, got {}", self.warmup_s),
+            ));
         }
         positive("annotation_range_m", self.annotation_range_m)?;
         let min_pcd = crate::dataset::pcd::header(self.radar.max_points).len()
@@ -406,7 +416,10 @@ impl TrafficConfig {
         if self.ego_speed_mps[1] > 20.0 {
             return Err(invalid(
                 "traffic.ego_speed_mps",
-                format!("urban ego speed must be ≤ 20 m/s, got {}", self.ego_speed_mps[1]),
+                format!(
+                    "urban ego speed must be ≤ 20 m/s, got {}",
+                    self.ego_speed_mps[1]
+                ),
             ));
         }
         probability("traffic.ego_turn_prob", self.ego_turn_prob)?;
@@ -500,7 +513,10 @@ impl RadarModelConfig {
         if !self.range_rate_bias_mps.is_finite() || self.range_rate_bias_mps.abs() > 5.0 {
             return Err(invalid(
                 "radar.range_rate_bias_mps",
-                format!("must be finite with |bias| ≤ 5, got {}", self.range_rate_bias_mps),
+                format!(
+                    "must be finite with |bias| ≤ 5, got {}",
+                    self.range_rate_bias_mps
+                ),
             ));
         }
         non_negative(

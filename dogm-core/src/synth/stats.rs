@@ -59,6 +59,13 @@ pub struct RadarStats {
     pub per_radar: [[u64; 3]; 5],
     /// Range histogram (1 m bins) of the two rear radars only (the spec's §2 sample).
     pub range_hist_rear: Vec<u64>,
+    /// Points by origin: static structure, objects, multipath ghosts, clutter
+    /// ([`super::radar::Source`] order).
+    #[serde(default)]
+    pub sources: [u64; 4],
+    /// Most points in one sweep (never above `max_points`).
+    #[serde(default)]
+    pub max_points_per_sweep: u64,
 }
 
 impl Default for RadarStats {
@@ -84,7 +91,20 @@ impl Default for RadarStats {
             nn_hist: vec![0; NN_BINS],
             per_radar: [[0; 3]; 5],
             range_hist_rear: vec![0; RANGE_BINS],
+            sources: [0; 4],
+            max_points_per_sweep: 0,
         }
+    }
+}
+
+/// Index of a point's origin in [`RadarStats::sources`].
+pub fn source_index(source: super::radar::Source) -> usize {
+    use super::radar::Source;
+    match source {
+        Source::Static => 0,
+        Source::Object(_) => 1,
+        Source::Ghost(_) => 2,
+        Source::Clutter => 3,
     }
 }
 
@@ -114,10 +134,14 @@ impl RadarStats {
     /// Adds one sweep of radar `radar` (index into RADAR_CHANNELS).
     pub fn add_sweep(&mut self, radar: usize, points: &[RadarPoint], max_points: usize) {
         self.sweeps += 1;
+        self.max_points_per_sweep = self.max_points_per_sweep.max(points.len() as u64);
         if let Some(pr) = self.per_radar.get_mut(radar) {
             pr[0] += 1;
             pr[1] += points.len() as u64;
-            pr[2] += points.iter().filter(|p| PointFilter::Default.keeps(p)).count() as u64;
+            pr[2] += points
+                .iter()
+                .filter(|p| PointFilter::Default.keeps(p))
+                .count() as u64;
         }
         if points.len() >= max_points {
             self.saturated_sweeps += 1;
@@ -146,7 +170,10 @@ impl RadarStats {
                 self.range_hist_rear[(r.floor() as usize).min(RANGE_BINS - 1)] += 1;
             }
         }
-        let kept: Vec<&RadarPoint> = points.iter().filter(|p| PointFilter::Default.keeps(p)).collect();
+        let kept: Vec<&RadarPoint> = points
+            .iter()
+            .filter(|p| PointFilter::Default.keeps(p))
+            .collect();
         for (i, p) in kept.iter().enumerate() {
             let nn = kept
                 .iter()
@@ -213,6 +240,10 @@ impl RadarStats {
                 a[k] += b[k];
             }
         }
+        for (a, b) in self.sources.iter_mut().zip(o.sources) {
+            *a += b;
+        }
+        self.max_points_per_sweep = self.max_points_per_sweep.max(o.max_points_per_sweep);
     }
 
     /// Share of points kept by the default filter.
