@@ -180,9 +180,7 @@ impl MeasurementGrid {
         self.origin_cell = origin_cell;
         let chunk = super::par::CELL_CHUNK;
         self.lik.par_chunks_mut(chunk).for_each(|s| s.fill(1.0));
-        self.evidence
-            .par_chunks_mut(chunk)
-            .for_each(|s| s.fill(false));
+        self.evidence.par_chunks_mut(chunk).for_each(|s| s.fill(false));
         // Sparse entries: only the cells set last cycle.
         for &c in &self.occ_cells {
             let c = c as usize;
