@@ -118,7 +118,7 @@ mod tests {
     fn unknown_key_is_named() -> Result<(), ConfigError> {
         let f = ConfigFile::parse("[net]\nb = 1\n", Path::new("x.toml"))?;
         let err = f.section::<Demo>("net");
-        let msg = format!("{}", err.err().map(|e| e.to_string()).unwrap_or_default());
+        let msg = err.err().map(|e| e.to_string()).unwrap_or_default();
         assert!(
             msg.contains("unknown field `b`") && msg.contains("x.toml") && msg.contains("[net]"),
             "{msg}"

@@ -86,23 +86,19 @@ fn tiny_dataset_loads_back_and_iterates() -> TestResult {
                 "{name}: sweeps in time order"
             );
         }
-        for r in 0..RADAR_CHANNELS.len() {
+        for (r, channel) in RADAR_CHANNELS.iter().enumerate() {
             let mine: Vec<_> = sweeps
                 .iter()
                 .filter(|s| usize::from(s.radar) == r)
                 .collect();
             let keys = mine.iter().filter(|s| s.is_key_frame).count();
-            assert_eq!(
-                keys, 6,
-                "{name} {}: one keyframe sweep per sample",
-                RADAR_CHANNELS[r]
-            );
+            assert_eq!(keys, 6, "{name} {channel}: one keyframe sweep per sample");
             // About 13 Hz between its first and last keyframe sweep (2.5 s → ≈ 33 intervals).
             let dt_s = (mine[mine.len() - 1].timestamp_us - mine[0].timestamp_us) as f64 * 1e-6;
             let rate_hz = (mine.len() - 1) as f64 / dt_s;
             assert!(
                 (12.0..14.0).contains(&rate_hz),
-                "{name} radar {r}: {rate_hz} Hz"
+                "{name} {channel}: {rate_hz} Hz"
             );
             assert!((dt_s - span_us as f64 * 1e-6).abs() < 0.1);
         }

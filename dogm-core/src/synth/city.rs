@@ -687,6 +687,7 @@ impl City {
     }
 }
 
+#[allow(clippy::too_many_arguments)] // one call site per structure kind; a struct would only rename them
 fn push_segment(
     w: &mut StaticWorld,
     a: V2,

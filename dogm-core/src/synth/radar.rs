@@ -80,7 +80,7 @@ pub struct Mount {
 /// The five radars of a location's vehicle group (spec radar-sim §3, [CS]); order =
 /// [`crate::input::RADAR_CHANNELS`].
 pub fn radar_mounts(location: Location) -> [Mount; 5] {
-    let yaws = match location {
+    let yaws: [f64; 5] = match location {
         Location::Boston => [-0.26, 90.68, -89.74, 174.74, -175.00],
         Location::Singapore => [0.20, 88.36, -90.98, 174.41, -176.11],
     };
@@ -95,7 +95,7 @@ pub fn radar_mounts(location: Location) -> [Mount; 5] {
     std::array::from_fn(|k| Mount {
         channel: ch[k],
         translation: t[k],
-        yaw_rad: (yaws[k] as f64).to_radians(),
+        yaw_rad: yaws[k].to_radians(),
     })
 }
 
@@ -827,10 +827,11 @@ pub fn simulate_sweep(
         if pd > c.pd_cap && !rng.random_bool((c.pd_cap / pd).clamp(0.0, 1.0)) {
             continue;
         }
-        if c.check_occlusion && occ.occluder_range(az, c.owner) < r - 0.5 {
-            if !rng.random_bool(cfg.occluded_pd_factor) {
-                continue;
-            }
+        if c.check_occlusion
+            && occ.occluder_range(az, c.owner) < r - 0.5
+            && !rng.random_bool(cfg.occluded_pd_factor)
+        {
+            continue;
         }
         let rcs_meas = c.rcs + 10.0 * ((power - 1.0) / snr_lin).max(1e-6).log10();
         if rcs_meas < cfg.rcs_floor_dbsm {
@@ -1012,9 +1013,9 @@ fn encode_fields(
         };
         let ambig: i8 = if invalid == 0x07 {
             0
-        } else if matches!(dyn_prop, 0 | 2) && rng.random_bool(cfg.mover_ambiguous_share) {
-            1
-        } else if rng.random_bool(0.02) {
+        } else if (matches!(dyn_prop, 0 | 2) && rng.random_bool(cfg.mover_ambiguous_share))
+            || rng.random_bool(0.02)
+        {
             1
         } else {
             3

@@ -48,7 +48,7 @@ fn mix(mut z: u64) -> u64 {
 
 /// Seed of the stream with key path `(seed, stream, keys…)`.
 pub fn stream_seed(seed: u64, stream: Stream, keys: &[u64]) -> u64 {
-    let mut h = mix(seed ^ 0x5EED_0F_D06E);
+    let mut h = mix(seed ^ 0x5E_ED0F_D06E);
     h = mix(h ^ stream as u64);
     for &k in keys {
         h = mix(h ^ k);

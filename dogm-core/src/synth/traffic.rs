@@ -563,7 +563,7 @@ fn walk_route(
     min_len: f64,
     jaywalk: bool,
     rng: &mut SynthRng,
-) -> (Vec<V2>, Vec<(V2, (usize, usize), Axis)>, Vec<V2>) {
+) -> WalkRoute {
     let nbx = city.ns.len() - 1;
     let nby = city.ew.len() - 1;
     let mut verts = vec![start];
@@ -695,24 +695,8 @@ fn walk_route(
                 // Intersection being crossed and the axis the pedestrian walks along.
                 let walk_axis = if d.x.abs() > 0.5 { Axis::X } else { Axis::Y };
                 let node = (
-                    if d.x > 0.5 {
-                        bi + 1
-                    } else if d.x < -0.5 {
-                        bi
-                    } else if to_centre.x > 0.0 {
-                        bi
-                    } else {
-                        bi + 1
-                    },
-                    if d.y > 0.5 {
-                        bj + 1
-                    } else if d.y < -0.5 {
-                        bj
-                    } else if to_centre.y > 0.0 {
-                        bj
-                    } else {
-                        bj + 1
-                    },
+                    crossing_node(d.x, to_centre.x, bi),
+                    crossing_node(d.y, to_centre.y, bj),
                 );
                 crossings.push((corner, node, walk_axis));
                 len += (target - corner).norm();
@@ -1452,6 +1436,21 @@ pub fn simulate(
     }
     Traffic { agents, ego_path }
 }
+
+/// Index of the intersection being crossed along one axis: the far one (`block + 1`) when the
+/// walk goes towards it (`d > 0.5`), the near one when it goes back (`d < −0.5`), and when the
+/// walk is along the other axis, the near one if the block centre lies ahead (`to_centre > 0`).
+fn crossing_node(d: f64, to_centre: f64, block: usize) -> usize {
+    if d > 0.5 || (d >= -0.5 && to_centre <= 0.0) {
+        block + 1
+    } else {
+        block
+    }
+}
+
+/// A pedestrian route: vertices, crossings (corner, intersection, walking axis), and points
+/// where it pauses.
+type WalkRoute = (Vec<V2>, Vec<(V2, (usize, usize), Axis)>, Vec<V2>);
 
 /// Uniform hash grid of mover positions for the leader search.
 struct MoverGrid {
