@@ -369,6 +369,7 @@ mod tests {
         let mid = p.at(p.length() / 2.0);
         assert!(mid.curvature > 0.05);
         let (s, d) = p.project(V2::new(10.0, 0.3), 0.0, p.length());
-        assert!((s - 10.0).abs() < 0.05 && (d - 0.3).abs() < 1e-6, "{s} {d}");
+        // 20 smoothing passes pull the path ≈ 0.5 mm off the x axis even 10 m from the corner.
+        assert!((s - 10.0).abs() < 0.05 && (d - 0.3).abs() < 1e-3, "{s} {d}");
     }
 }

@@ -1184,7 +1184,9 @@ mod tests {
     fn occlusion_buffer_hides_behind_and_not_self() {
         let mut b = AngularBuffer::new(64.0, 0.5);
         b.insert_segment(V2::new(10.0, -5.0), V2::new(10.0, 5.0), 7);
-        assert!((b.occluder_range(0.0, 1) - 10.0).abs() < 1e-9);
+        // Rays are cast at bin centres (at most 0.25° off azimuth 0), so the wall at x = 10 m
+        // is at 10 / cos(≤ 0.25°) ≤ 10.0001 m.
+        assert!((b.occluder_range(0.0, 1) - 10.0).abs() < 1e-3);
         assert_eq!(b.occluder_range(0.0, 7), f64::INFINITY);
         assert_eq!(b.occluder_range(1.0, 1), f64::INFINITY);
         let bx = OrientedBox {
