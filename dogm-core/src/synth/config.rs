@@ -101,7 +101,8 @@ pub struct TrafficConfig {
     pub jaywalk_share: f64,
     /// Pedestrian walking speed range (m/s); drawn uniformly. Default [0.3, 1.6].
     pub pedestrian_speed_mps: [f64; 2],
-    /// Probability that a walking adult has a child next to it. Default 0.02.
+    /// Probability that a walking adult has a child next to it. Default 0.08 (a design choice:
+    /// high enough that every 10-scene dataset has child pedestrians).
     pub child_prob: f64,
     /// Cyclists per km of road (both directions). Default 4.
     pub cyclists_per_km: f64,
@@ -129,7 +130,7 @@ impl Default for TrafficConfig {
             sitting_share: 0.06,
             jaywalk_share: 0.15,
             pedestrian_speed_mps: [0.3, 1.6],
-            child_prob: 0.02,
+            child_prob: 0.08,
             cyclists_per_km: 4.0,
             cyclist_speed_mps: [2.5, 6.5],
             construction_prob: 0.7,

@@ -257,6 +257,16 @@ impl fmt::Display for Summary {
             r.range_quantile_rear(0.5),
             r.range_quantile_rear(0.9)
         )?;
+        let src_total = r.sources.iter().sum::<u64>().max(1) as f64;
+        writeln!(
+            f,
+            "  points by origin static/object/ghost/clutter: {:.1}/{:.1}/{:.1}/{:.1} %; most points in one sweep {}",
+            100.0 * r.sources[0] as f64 / src_total,
+            100.0 * r.sources[1] as f64 / src_total,
+            100.0 * r.sources[2] as f64 / src_total,
+            100.0 * r.sources[3] as f64 / src_total,
+            r.max_points_per_sweep
+        )?;
         write!(f, "  per radar (points/sweep, kept/sweep):")?;
         for (k, pr) in r.per_radar.iter().enumerate() {
             write!(

@@ -38,7 +38,7 @@ use super::radar::{
     simulate_sweep,
 };
 use super::rng::{Stream, TokenGen, stream};
-use super::stats::{BoxStats, RadarStats};
+use super::stats::{BoxStats, RadarStats, source_index};
 use super::traffic::{Agent, Class, Role, TrackState, Traffic, simulate};
 use crate::dataset::PointFilter;
 use crate::dataset::schema::{
@@ -475,9 +475,7 @@ pub fn generate_scene(ctx: &SceneContext<'_>, index: usize) -> Result<SceneOutpu
         .flat_map(|r| (0..radar_stamps[r].len()).map(move |m| (r, m)))
         .collect();
     let pad = (cfg.pcd_file_bytes > 0).then_some(cfg.pcd_file_bytes);
-    let sweep_results: Vec<
-        Result<(Vec<crate::dataset::RadarPoint>, Option<Vec<SimPoint>>), SynthError>,
-    > = jobs
+    let sweep_results: Vec<Result<SweepResult, SynthError>> = jobs
         .par_iter()
         .map_init(Scratch::default, |scratch, &(r, m)| {
             let st = radar_stamps[r][m];
@@ -487,11 +485,15 @@ pub fn generate_scene(ctx: &SceneContext<'_>, index: usize) -> Result<SceneOutpu
             let mut rng = stream(seed, Stream::Sweep, &[index as u64, r as u64, m as u64]);
             let pts = simulate_sweep(&world, &sensor, t, &mut rng, scratch);
             let records: Vec<crate::dataset::RadarPoint> = pts.iter().map(|p| p.point).collect();
+            let mut sources = [0u64; 4];
+            for p in &pts {
+                sources[source_index(p.source)] += 1;
+            }
             let rel = radar_filename(&logfile, CHANNELS[r], st);
             let bytes = crate::dataset::encode(&records, pad);
             let path = ctx.out.join(&rel);
             std::fs::write(&path, bytes).map_err(|source| SynthError::Io { path, source })?;
-            Ok((records, st.key.then_some(pts)))
+            Ok((records, st.key.then_some(pts), sources))
         })
         .collect();
     tracing::debug!(
@@ -504,8 +506,11 @@ pub fn generate_scene(ctx: &SceneContext<'_>, index: usize) -> Result<SceneOutpu
     let mut kf_kept = vec![0u64; n_kf];
     let mut kf_total = vec![0u64; n_kf];
     for (res, &(r, m)) in sweep_results.into_iter().zip(&jobs) {
-        let (records, kf) = res?;
+        let (records, kf, sources) = res?;
         radar.add_sweep(r, &records, cfg.radar.max_points);
+        for (a, b) in radar.sources.iter_mut().zip(sources) {
+            *a += b;
+        }
         if let Some(pts) = kf {
             let k = radar_stamps[r][m].sample;
             kf_total[k] += records.len() as u64;
@@ -813,6 +818,14 @@ pub fn generate_scene(ctx: &SceneContext<'_>, index: usize) -> Result<SceneOutpu
         debug,
     })
 }
+
+/// One written sweep: its records, its simulated points when it is a keyframe sweep, and its
+/// point counts by origin ([`RadarStats::sources`]).
+type SweepResult = (
+    Vec<crate::dataset::RadarPoint>,
+    Option<Vec<SimPoint>>,
+    [u64; 4],
+);
 
 /// Relative path of a radar file.
 fn radar_filename(logfile: &str, channel: &str, st: Stamp) -> String {
