@@ -60,7 +60,8 @@ fn train_levers(c: &mut criterion::Criterion) {
                 // Set-up inside the closure: criterion calls it only for ids the filter keeps.
                 g.bench_function(BenchmarkId::from_parameter(id), |bch| {
                     let batch = common::batch(&a, b, side);
-                    let Ok(mut st) = TrainState::new(&a, ClassWeights::uniform(true), &dev, 1) else {
+                    let Ok(mut st) = TrainState::new(&a, ClassWeights::uniform(true), &dev, 1)
+                    else {
                         panic!("train state")
                     };
                     bch.iter(|| match st.step(&batch, 1e-3) {
@@ -86,7 +87,9 @@ fn inference_levers(c: &mut criterion::Criterion) {
                 let id = format!("{}/{}/{norm_name}/{side}", stem_name(stem), imp_name(imp));
                 g.bench_function(BenchmarkId::from_parameter(id), |bch| {
                     dev.seed(1);
-                    let Ok(model) = DogmUNet::new(&a, &dev) else { panic!("model") };
+                    let Ok(model) = DogmUNet::new(&a, &dev) else {
+                        panic!("model")
+                    };
                     let model = model.valid();
                     let input = common::stacks(&a, 1, side);
                     bch.iter(|| {
@@ -109,11 +112,15 @@ fn phases(c: &mut criterion::Criterion) {
     let setup = || {
         let dev = Device::flex().autodiff();
         dev.seed(1);
-        let Ok(model) = DogmUNet::new(&a, &dev) else { panic!("model") };
+        let Ok(model) = DogmUNet::new(&a, &dev) else {
+            panic!("model")
+        };
         (dev, model, common::batch(&a, b, side))
     };
     let forward_loss = |dev: &Device, model: &DogmUNet, batch: &dogm_net::Batch| {
-        let Ok(x) = stacks_to_tensor(&batch.inputs, b, a.in_channels(), side, dev) else { panic!("x") };
+        let Ok(x) = stacks_to_tensor(&batch.inputs, b, a.in_channels(), side, dev) else {
+            panic!("x")
+        };
         match loss_host(model.forward(x), &batch.targets, &weights) {
             Ok(l) => l,
             Err(e) => panic!("loss: {e}"),
@@ -138,15 +145,24 @@ fn phases(c: &mut criterion::Criterion) {
 /// One 3×3 convolution, forward + backward (input and weight gradients), native vs gemm.
 fn conv_layer(c: &mut criterion::Criterion) {
     let mut g = c.benchmark_group("lever_conv3x3_fwd_bwd");
-    for (c_in, c_out, side) in [(16usize, 16usize, 256usize), (32, 16, 256), (64, 32, 128), (256, 256, 16)] {
+    for (c_in, c_out, side) in [
+        (16usize, 16usize, 256usize),
+        (32, 16, 256),
+        (64, 32, 128),
+        (256, 256, 16),
+    ] {
         for imp in [ConvImpl::Native, ConvImpl::Gemm, ConvImpl::Hybrid] {
             let id = format!("{}/{c_in}to{c_out}@{side}", imp_name(imp));
             g.bench_function(BenchmarkId::from_parameter(id), |bch| {
                 let dev = Device::flex().autodiff();
                 dev.seed(1);
                 let conv = dogm_net::layers::Conv3x3::new(c_in, c_out, 1, false, imp, &dev);
-                let x = Tensor::<4>::random([1, c_in, side, side], burn::tensor::Distribution::Default, &dev)
-                    .require_grad();
+                let x = Tensor::<4>::random(
+                    [1, c_in, side, side],
+                    burn::tensor::Distribution::Default,
+                    &dev,
+                )
+                .require_grad();
                 bch.iter(|| {
                     let y = conv.forward(x.clone());
                     let grads = y.sum().backward();

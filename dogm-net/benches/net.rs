@@ -21,22 +21,26 @@ fn inference(c: &mut criterion::Criterion) {
         let Ok(dev) = choice.device() else { continue };
         for side in [256usize, 512] {
             // Set-up inside the closure: criterion calls it only for ids the filter keeps.
-            g.bench_with_input(BenchmarkId::new(choice.name(), side), &side, |bch, &side| {
-                dev.seed(1);
-                let model = match DogmUNet::new(&arch, &dev) {
-                    Ok(m) => m.valid(),
-                    Err(e) => panic!("model: {e}"),
-                };
-                let input = common::stacks(&arch, 1, side);
-                bch.iter(|| {
-                    let x = match stacks_to_tensor(&input, 1, arch.in_channels(), side, &dev) {
-                        Ok(x) => x,
-                        Err(e) => panic!("input: {e}"),
+            g.bench_with_input(
+                BenchmarkId::new(choice.name(), side),
+                &side,
+                |bch, &side| {
+                    dev.seed(1);
+                    let model = match DogmUNet::new(&arch, &dev) {
+                        Ok(m) => m.valid(),
+                        Err(e) => panic!("model: {e}"),
                     };
-                    let labels = model.forward(x).argmax(1);
-                    labels.into_data()
-                })
-            });
+                    let input = common::stacks(&arch, 1, side);
+                    bch.iter(|| {
+                        let x = match stacks_to_tensor(&input, 1, arch.in_channels(), side, &dev) {
+                            Ok(x) => x,
+                            Err(e) => panic!("input: {e}"),
+                        };
+                        let labels = model.forward(x).argmax(1);
+                        labels.into_data()
+                    })
+                },
+            );
         }
     }
     g.finish();
@@ -49,17 +53,21 @@ fn train_step(c: &mut criterion::Criterion) {
     for choice in common::devices() {
         let Ok(dev) = choice.device() else { continue };
         for b in [1usize, 4] {
-            g.bench_function(BenchmarkId::new(choice.name(), format!("{side}x{b}")), |bch| {
-                let batch = common::batch(&arch, b, side);
-                let mut st = match TrainState::new(&arch, ClassWeights::uniform(true), &dev, 1) {
-                    Ok(s) => s,
-                    Err(e) => panic!("train state: {e}"),
-                };
-                bch.iter(|| match st.step(&batch, 1e-3) {
-                    Ok(loss) => loss,
-                    Err(e) => panic!("step: {e}"),
-                })
-            });
+            g.bench_function(
+                BenchmarkId::new(choice.name(), format!("{side}x{b}")),
+                |bch| {
+                    let batch = common::batch(&arch, b, side);
+                    let mut st = match TrainState::new(&arch, ClassWeights::uniform(true), &dev, 1)
+                    {
+                        Ok(s) => s,
+                        Err(e) => panic!("train state: {e}"),
+                    };
+                    bch.iter(|| match st.step(&batch, 1e-3) {
+                        Ok(loss) => loss,
+                        Err(e) => panic!("step: {e}"),
+                    })
+                },
+            );
         }
     }
     g.finish();

@@ -87,7 +87,12 @@ impl Conv3x3 {
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
         let bias = self.bias.as_ref().map(|b| b.val());
         let native = |x: Tensor<4>, w: Tensor<4>, bias: Option<Tensor<1>>| {
-            conv2d(x, w, bias, ConvOptions::new([self.stride; 2], [1, 1], [1, 1], 1))
+            conv2d(
+                x,
+                w,
+                bias,
+                ConvOptions::new([self.stride; 2], [1, 1], [1, 1], 1),
+            )
         };
         match resolve(self.imp, &x) {
             ConvImpl::Gemm => conv3x3_gemm(x, self.weight.val(), bias, self.stride),
@@ -380,7 +385,12 @@ mod tests {
         let x = random([2, 4, 6, 10], &dev);
         let proj = random([2, 3, 3, 5], &dev);
         let mut reference: Option<(Tensor<4>, Tensor<4>, Tensor<4>)> = None;
-        for imp in [ConvImpl::Native, ConvImpl::Gemm, ConvImpl::Hybrid, ConvImpl::Auto] {
+        for imp in [
+            ConvImpl::Native,
+            ConvImpl::Gemm,
+            ConvImpl::Hybrid,
+            ConvImpl::Auto,
+        ] {
             dev.seed(7);
             let conv = Conv3x3::new(4, 3, 2, true, imp, &dev);
             let xg = x.clone().require_grad();

@@ -10,7 +10,8 @@ use burn::tensor::Distribution;
 use dogm_core::grid::GridSpec;
 use dogm_net::checkpoint::{self, CONFIG_FILE, METADATA_FILE, RECORD_FILE, SAFETENSORS_FILE};
 use dogm_net::{
-    ArchConfig, Batch, CheckpointError, CheckpointMetadata, ClassWeights, DogmUNet, NetError, Norm, Stem, TrainState,
+    ArchConfig, Batch, CheckpointError, CheckpointMetadata, ClassWeights, DogmUNet, NetError, Norm,
+    Stem, TrainState,
 };
 
 type TestResult = Result<(), Box<dyn std::error::Error>>;
@@ -34,7 +35,11 @@ fn trained(arch: &ArchConfig, side: usize) -> Result<TrainState, NetError> {
     let mut st = TrainState::new(arch, ClassWeights::uniform(true), &Device::flex(), 21)?;
     let dev = Device::flex();
     dev.seed(22);
-    let x = Tensor::<4>::random([1, arch.in_channels(), side, side], Distribution::Default, &dev);
+    let x = Tensor::<4>::random(
+        [1, arch.in_channels(), side, side],
+        Distribution::Default,
+        &dev,
+    );
     let inputs = dogm_net::model::tensor_to_vec(x, "x")?;
     let targets: Vec<u8> = (0..side * side).map(|i| (i % 4) as u8).collect();
     let batch = Batch::new(inputs, targets, 1, arch.in_channels(), side)?;
@@ -65,7 +70,11 @@ fn metadata(st: &TrainState) -> CheckpointMetadata {
 fn save_load_gives_bit_identical_logits() -> TestResult {
     let g = grid()?;
     let side = g.side();
-    for (stem, norm) in [(Stem::SpaceToDepth, Norm::Batch), (Stem::StridedConv, Norm::None), (Stem::None, Norm::Batch)] {
+    for (stem, norm) in [
+        (Stem::SpaceToDepth, Norm::Batch),
+        (Stem::StridedConv, Norm::None),
+        (Stem::None, Norm::Batch),
+    ] {
         let arch = small(stem, norm);
         let st = trained(&arch, side)?;
         let tmp = tempfile::tempdir()?;
@@ -73,16 +82,26 @@ fn save_load_gives_bit_identical_logits() -> TestResult {
         checkpoint::save_checkpoint(&dir, &st.model, &g, &metadata(&st), Some(&st.optim))?;
 
         let dev = Device::flex();
-        let before = st.inference_model().logits_host(&probe_input(&arch, side), 1, side, &dev)?;
+        let before = st
+            .inference_model()
+            .logits_host(&probe_input(&arch, side), 1, side, &dev)?;
         let loaded = checkpoint::load_checkpoint_for(&dir, &dev, &g, 4)?;
-        let after = loaded.model.logits_host(&probe_input(&arch, side), 1, side, &dev)?;
+        let after = loaded
+            .model
+            .logits_host(&probe_input(&arch, side), 1, side, &dev)?;
         assert_eq!(before.len(), after.len());
-        let identical = before.iter().zip(&after).all(|(a, b)| a.to_bits() == b.to_bits());
+        let identical = before
+            .iter()
+            .zip(&after)
+            .all(|(a, b)| a.to_bits() == b.to_bits());
         assert!(identical, "{stem:?}/{norm:?}: logits differ after reload");
 
         assert_eq!(loaded.config.arch, arch);
         assert_eq!(loaded.metadata.stage, Some(1));
-        assert_eq!(loaded.metadata.class_weights.as_ref().map(|w| w.weights), Some(st.weights.weights));
+        assert_eq!(
+            loaded.metadata.class_weights.as_ref().map(|w| w.weights),
+            Some(st.weights.weights)
+        );
         assert_eq!(loaded.metadata.crate_version, env!("CARGO_PKG_VERSION"));
         assert!(loaded.metadata.files.contains_key(RECORD_FILE));
         assert!(checkpoint::load_optimizer(&dir)?.is_some());
@@ -100,7 +119,9 @@ fn save_load_gives_bit_identical_logits() -> TestResult {
 }
 
 /// Parses a safetensors header (8-byte little-endian length + JSON) into name → shape.
-fn safetensors_shapes(path: &Path) -> Result<BTreeMap<String, Vec<usize>>, Box<dyn std::error::Error>> {
+fn safetensors_shapes(
+    path: &Path,
+) -> Result<BTreeMap<String, Vec<usize>>, Box<dyn std::error::Error>> {
     let bytes = std::fs::read(path)?;
     let n = u64::from_le_bytes(bytes[..8].try_into()?) as usize;
     let header: serde_json::Value = serde_json::from_slice(&bytes[8..8 + n])?;
@@ -111,7 +132,13 @@ fn safetensors_shapes(path: &Path) -> Result<BTreeMap<String, Vec<usize>>, Box<d
         }
         assert_eq!(v["dtype"], "F32", "{k}");
         let shape = v["shape"].as_array().ok_or("no shape")?;
-        out.insert(k.clone(), shape.iter().filter_map(|d| d.as_u64().map(|d| d as usize)).collect());
+        out.insert(
+            k.clone(),
+            shape
+                .iter()
+                .filter_map(|d| d.as_u64().map(|d| d as usize))
+                .collect(),
+        );
     }
     Ok(out)
 }
@@ -149,15 +176,31 @@ fn mismatched_grid_or_history_is_refused_with_the_differences() -> TestResult {
     let dir = tmp.path().join("c");
     saved(&dir)?;
     let other = GridSpec::new(12.8, 0.4)?;
-    let err = checkpoint::load_checkpoint_for(&dir, &Device::flex(), &other, 3).err().ok_or("loaded")?;
+    let err = checkpoint::load_checkpoint_for(&dir, &Device::flex(), &other, 3)
+        .err()
+        .ok_or("loaded")?;
     let msg = err.to_string();
     assert!(matches!(err, CheckpointError::Mismatch { .. }), "{msg}");
-    assert!(msg.contains("grid side: checkpoint 48 cells, run 32 cells"), "{msg}");
-    assert!(msg.contains("grid resolution: checkpoint 0.2 m, run 0.4 m"), "{msg}");
-    assert!(msg.contains("history length K: checkpoint 4, run 3"), "{msg}");
+    assert!(
+        msg.contains("grid side: checkpoint 48 cells, run 32 cells"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("grid resolution: checkpoint 0.2 m, run 0.4 m"),
+        "{msg}"
+    );
+    assert!(
+        msg.contains("history length K: checkpoint 4, run 3"),
+        "{msg}"
+    );
     // The corrector constructor reports the same.
-    let err = dogm_net::NetCorrector::from_checkpoint(&dir, other, 4, dogm_net::DeviceChoice::Flex).err();
-    assert!(err.map(|e| e.to_string()).unwrap_or_default().contains("grid side"));
+    let err =
+        dogm_net::NetCorrector::from_checkpoint(&dir, other, 4, dogm_net::DeviceChoice::Flex).err();
+    assert!(
+        err.map(|e| e.to_string())
+            .unwrap_or_default()
+            .contains("grid side")
+    );
     Ok(())
 }
 
@@ -167,8 +210,13 @@ fn corrupted_files_give_typed_errors() -> TestResult {
     let tmp = tempfile::tempdir()?;
 
     // Not a checkpoint at all.
-    let err = checkpoint::load_checkpoint(tmp.path(), &dev).err().ok_or("loaded")?;
-    assert!(matches!(err, CheckpointError::Missing { ref file, .. } if file == CONFIG_FILE), "{err}");
+    let err = checkpoint::load_checkpoint(tmp.path(), &dev)
+        .err()
+        .ok_or("loaded")?;
+    assert!(
+        matches!(err, CheckpointError::Missing { ref file, .. } if file == CONFIG_FILE),
+        "{err}"
+    );
 
     // A flipped byte in the weights: caught by the digest.
     let dir = tmp.path().join("flip");
@@ -178,7 +226,9 @@ fn corrupted_files_give_typed_errors() -> TestResult {
     let mid = bytes.len() / 2;
     bytes[mid] ^= 0x5a;
     std::fs::write(&p, &bytes)?;
-    let err = checkpoint::load_checkpoint(&dir, &dev).err().ok_or("loaded")?;
+    let err = checkpoint::load_checkpoint(&dir, &dev)
+        .err()
+        .ok_or("loaded")?;
     assert!(err.to_string().contains("corrupted"), "{err}");
 
     // Truncated weights with no digest to compare against: burn's reader must refuse them.
@@ -191,15 +241,22 @@ fn corrupted_files_give_typed_errors() -> TestResult {
     let mut meta: CheckpointMetadata = serde_json::from_str(&std::fs::read_to_string(&meta_path)?)?;
     meta.files.clear();
     std::fs::write(&meta_path, serde_json::to_string(&meta)?)?;
-    let err = checkpoint::load_checkpoint(&dir, &dev).err().ok_or("loaded")?;
+    let err = checkpoint::load_checkpoint(&dir, &dev)
+        .err()
+        .ok_or("loaded")?;
     assert!(matches!(err, CheckpointError::Record { .. }), "{err}");
 
     // Garbage JSON and a config describing another network than the record.
     let dir = tmp.path().join("json");
     saved(&dir)?;
     std::fs::write(dir.join(CONFIG_FILE), "{ not json")?;
-    let err = checkpoint::load_checkpoint(&dir, &dev).err().ok_or("loaded")?;
-    assert!(matches!(err, CheckpointError::Json { .. }) && err.to_string().contains(CONFIG_FILE), "{err}");
+    let err = checkpoint::load_checkpoint(&dir, &dev)
+        .err()
+        .ok_or("loaded")?;
+    assert!(
+        matches!(err, CheckpointError::Json { .. }) && err.to_string().contains(CONFIG_FILE),
+        "{err}"
+    );
 
     let dir = tmp.path().join("arch");
     saved(&dir)?;
@@ -207,7 +264,9 @@ fn corrupted_files_give_typed_errors() -> TestResult {
     cfg.arch.base_width = 8;
     cfg.arch.max_width = 64;
     std::fs::write(dir.join(CONFIG_FILE), serde_json::to_string(&cfg)?)?;
-    let err = checkpoint::load_checkpoint(&dir, &dev).err().ok_or("loaded")?;
+    let err = checkpoint::load_checkpoint(&dir, &dev)
+        .err()
+        .ok_or("loaded")?;
     assert!(matches!(err, CheckpointError::Record { .. }), "{err}");
 
     // A future format version.
@@ -216,7 +275,12 @@ fn corrupted_files_give_typed_errors() -> TestResult {
     let mut cfg = checkpoint::read_config(&dir)?;
     cfg.format_version = 99;
     std::fs::write(dir.join(CONFIG_FILE), serde_json::to_string(&cfg)?)?;
-    let err = checkpoint::load_checkpoint(&dir, &dev).err().ok_or("loaded")?;
-    assert!(matches!(err, CheckpointError::Version { found: 99, .. }), "{err}");
+    let err = checkpoint::load_checkpoint(&dir, &dev)
+        .err()
+        .ok_or("loaded")?;
+    assert!(
+        matches!(err, CheckpointError::Version { found: 99, .. }),
+        "{err}"
+    );
     Ok(())
 }

@@ -20,7 +20,9 @@ fn setup(side: usize) -> Result<(NetCorrector, GridSpec, Vec<f32>), Box<dyn std:
     dev.seed(8);
     let model = DogmUNet::new(&arch, &dev)?;
     let grid = GridSpec::new(side as f32 * 0.4, 0.4)?;
-    let stack: Vec<f32> = (0..16 * side * side).map(|i| ((i * 13 % 29) as f32) / 29.0).collect();
+    let stack: Vec<f32> = (0..16 * side * side)
+        .map(|i| ((i * 13 % 29) as f32) / 29.0)
+        .collect();
     Ok((NetCorrector::new(model, grid, dev), grid, stack))
 }
 
@@ -34,14 +36,24 @@ fn probabilities_follow_the_contract() -> TestResult {
     let n = side * side;
     for cell in 0..n {
         let p: Vec<f32> = (0..4).map(|k| probs[k * n + cell]).collect();
-        assert!(p.iter().all(|v| (0.0..=1.0).contains(v)), "cell {cell}: {p:?}");
-        assert!((p.iter().sum::<f32>() - 1.0).abs() < 1e-5, "cell {cell}: {p:?}");
+        assert!(
+            p.iter().all(|v| (0.0..=1.0).contains(v)),
+            "cell {cell}: {p:?}"
+        );
+        assert!(
+            (p.iter().sum::<f32>() - 1.0).abs() < 1e-5,
+            "cell {cell}: {p:?}"
+        );
     }
     // Same as softmax over the network's logits, channel-major.
     let dev = Device::flex();
     let x = stacks_to_tensor(&stack, 1, 16, side, &dev)?;
     let expect = dogm_net::model::tensor_to_vec(softmax(corr.model().forward(x), 1), "p")?;
-    let max = expect.iter().zip(&probs).map(|(a, b)| (a - b).abs()).fold(0.0f32, f32::max);
+    let max = expect
+        .iter()
+        .zip(&probs)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0f32, f32::max);
     assert!(max < 1e-6, "{max}");
     Ok(())
 }
@@ -52,9 +64,17 @@ fn wrong_grid_or_buffers_are_errors() -> TestResult {
     let (mut corr, grid, stack) = setup(side)?;
     let other = GridSpec::new(8.0, 0.4)?; // 20 cells
     let mut probs = vec![0.0; 4 * side * side];
-    let err = corr.correct(&other, &stack, &mut probs).err().map(|e| e.to_string()).unwrap_or_default();
+    let err = corr
+        .correct(&other, &stack, &mut probs)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
     assert!(err.contains("grid mismatch"), "{err}");
-    let err = corr.correct(&grid, &stack[1..], &mut probs).err().map(|e| e.to_string()).unwrap_or_default();
+    let err = corr
+        .correct(&grid, &stack[1..], &mut probs)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
     assert!(err.contains("input stacks"), "{err}");
     let mut short = vec![0.0; 7];
     assert!(corr.correct(&grid, &stack, &mut short).is_err());

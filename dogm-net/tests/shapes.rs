@@ -20,7 +20,11 @@ fn logits_shape(arch: &ArchConfig, b: usize, side: usize) -> Result<[usize; 4], 
     let dev = Device::flex();
     dev.seed(5);
     let model = DogmUNet::new(arch, &dev)?;
-    let x = Tensor::<4>::random([b, arch.in_channels(), side, side], Distribution::Default, &dev);
+    let x = Tensor::<4>::random(
+        [b, arch.in_channels(), side, side],
+        Distribution::Default,
+        &dev,
+    );
     let y = model.forward(x);
     let finite: bool = y.clone().is_finite().all().into_scalar();
     assert!(finite, "non-finite logits at side {side}");
@@ -31,7 +35,11 @@ fn logits_shape(arch: &ArchConfig, b: usize, side: usize) -> Result<[usize; 4], 
 fn default_stem_handles_125_256_500() -> Result<(), NetError> {
     let arch = narrow(Stem::SpaceToDepth, Norm::Batch);
     for side in [125, 256, 500] {
-        assert_eq!(logits_shape(&arch, 1, side)?, [1, 4, side, side], "side {side}");
+        assert_eq!(
+            logits_shape(&arch, 1, side)?,
+            [1, 4, side, side],
+            "side {side}"
+        );
     }
     Ok(())
 }
@@ -45,7 +53,11 @@ fn every_stem_and_norm_on_odd_sides_and_batches() -> Result<(), NetError> {
                 ..narrow(stem, norm)
             };
             for side in [37, 64] {
-                assert_eq!(logits_shape(&arch, 2, side)?, [2, 4, side, side], "{stem:?} {norm:?} {side}");
+                assert_eq!(
+                    logits_shape(&arch, 2, side)?,
+                    [2, 4, side, side],
+                    "{stem:?} {norm:?} {side}"
+                );
             }
         }
     }
@@ -103,7 +115,10 @@ fn invalid_architecture_is_rejected_not_panicking() {
         dropout: 1.5,
         ..ArchConfig::default()
     };
-    let err = DogmUNet::new(&arch, &Device::flex()).err().map(|e| e.to_string()).unwrap_or_default();
+    let err = DogmUNet::new(&arch, &Device::flex())
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
     assert!(err.contains("net.arch.dropout"), "{err}");
 }
 

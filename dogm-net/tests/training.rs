@@ -4,7 +4,9 @@
 
 use burn::prelude::*;
 use dogm_net::loss::LabelCounts;
-use dogm_net::{ArchConfig, Batch, ClassWeights, CropSampler, LossConfig, NetError, Sample, TrainState};
+use dogm_net::{
+    ArchConfig, Batch, ClassWeights, CropSampler, LossConfig, NetError, Sample, TrainState,
+};
 
 /// A synthetic batch: the current map says "static" in a band where the target is "dynamic"
 /// (the correction the paper's net learns), elsewhere the target is the current map's argmax;
@@ -25,7 +27,11 @@ fn synthetic(b: usize, side: usize) -> (Vec<f32>, Vec<u8>) {
                 } else {
                     1
                 };
-                let target = if state == 2 && y % 2 == 0 { 3u8 } else { state as u8 };
+                let target = if state == 2 && y % 2 == 0 {
+                    3u8
+                } else {
+                    state as u8
+                };
                 targets[s * n + c] = target;
                 for m in 0..k {
                     let base = (s * 4 * k + 4 * m) * n;
@@ -67,7 +73,10 @@ fn loss_halves_within_a_few_dozen_adam_steps() -> Result<(), NetError> {
     eprintln!("masked weighted CE: step 1 {first:.4}, step 40 {last:.4}");
     assert_eq!(state.steps, 40);
     assert!(last.is_finite() && first.is_finite());
-    assert!(last <= 0.5 * first, "loss went from {first} to {last} in 40 steps");
+    assert!(
+        last <= 0.5 * first,
+        "loss went from {first} to {last} in 40 steps"
+    );
     // The inference-mode loss (running BatchNorm statistics) improved too.
     let eval = state.eval_loss(&batch)?;
     assert!(eval < first, "eval loss {eval} vs first train loss {first}");
@@ -99,18 +108,34 @@ fn crop_batches_train_and_bad_batches_are_refused() -> Result<(), NetError> {
     let (inputs, targets) = synthetic(2, side);
     let n_in = 16 * side * side;
     let samples = [
-        Sample { stack: &inputs[..n_in], target: &targets[..side * side] },
-        Sample { stack: &inputs[n_in..], target: &targets[side * side..] },
+        Sample {
+            stack: &inputs[..n_in],
+            target: &targets[..side * side],
+        },
+        Sample {
+            stack: &inputs[n_in..],
+            target: &targets[side * side..],
+        },
     ];
     let mut sampler = CropSampler::new(32, 1);
     let batch = sampler.batch(&samples, 16, side)?;
     assert_eq!((batch.b, batch.side), (2, 32));
-    let arch = ArchConfig { base_width: 4, depth: 2, ..ArchConfig::default() };
+    let arch = ArchConfig {
+        base_width: 4,
+        depth: 2,
+        ..ArchConfig::default()
+    };
     let mut st = TrainState::new(&arch, ClassWeights::uniform(true), &Device::flex(), 1)?;
     assert!(st.step(&batch, 1e-3)?.is_finite());
 
     // Every target unknown → typed error, model untouched.
-    let empty = Batch::new(batch.inputs.clone(), vec![0; batch.targets.len()], 2, 16, 32)?;
+    let empty = Batch::new(
+        batch.inputs.clone(),
+        vec![0; batch.targets.len()],
+        2,
+        16,
+        32,
+    )?;
     assert!(matches!(st.step(&empty, 1e-3), Err(NetError::EmptyLoss)));
     assert_eq!(st.steps, 1);
     // Wrong channel count.

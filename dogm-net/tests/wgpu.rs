@@ -10,9 +10,11 @@
 #![cfg(feature = "wgpu")]
 
 use burn::prelude::*;
-use dogm_core::grid::GridSpec;
-use dogm_net::{ArchConfig, CheckpointMetadata, ClassWeights, DeviceChoice, NetCorrector, Stem, TrainState};
 use dogm_core::corrector::Corrector;
+use dogm_core::grid::GridSpec;
+use dogm_net::{
+    ArchConfig, CheckpointMetadata, ClassWeights, DeviceChoice, NetCorrector, Stem, TrainState,
+};
 
 #[test]
 fn wgpu_and_flex_agree_on_the_logits() -> Result<(), Box<dyn std::error::Error>> {
@@ -26,10 +28,15 @@ fn wgpu_and_flex_agree_on_the_logits() -> Result<(), Box<dyn std::error::Error>>
     let grid = GridSpec::new(side as f32 * 0.5, 0.5)?;
     // Weights after one training step on flex, saved as a checkpoint.
     let c = arch.in_channels();
-    let input: Vec<f32> = (0..c * side * side).map(|i| ((i * 37 % 101) as f32) / 101.0).collect();
+    let input: Vec<f32> = (0..c * side * side)
+        .map(|i| ((i * 37 % 101) as f32) / 101.0)
+        .collect();
     let targets: Vec<u8> = (0..side * side).map(|i| (i % 4) as u8).collect();
     let mut st = TrainState::new(&arch, ClassWeights::uniform(true), &Device::flex(), 5)?;
-    st.step(&dogm_net::Batch::new(input.clone(), targets, 1, c, side)?, 1e-2)?;
+    st.step(
+        &dogm_net::Batch::new(input.clone(), targets, 1, c, side)?,
+        1e-2,
+    )?;
     let tmp = tempfile::tempdir()?;
     let dir = tmp.path().join("ckpt");
     dogm_net::save_checkpoint(&dir, &st.model, &grid, &CheckpointMetadata::default(), None)?;
@@ -40,10 +47,17 @@ fn wgpu_and_flex_agree_on_the_logits() -> Result<(), Box<dyn std::error::Error>>
     let gdev = DeviceChoice::Wgpu.device()?;
     let b = gpu.model().logits_host(&input, 1, side, &gdev)?;
     assert_eq!(a.len(), b.len());
-    let max_diff = a.iter().zip(&b).map(|(x, y)| (x - y).abs()).fold(0.0f32, f32::max);
+    let max_diff = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
     let scale = a.iter().map(|x| x.abs()).fold(0.0f32, f32::max);
     eprintln!("wgpu vs flex: max |diff| = {max_diff:e}, max |logit| = {scale}");
-    assert!(max_diff <= 1e-4 * scale.max(1.0), "max |diff| {max_diff} (max |logit| {scale})");
+    assert!(
+        max_diff <= 1e-4 * scale.max(1.0),
+        "max |diff| {max_diff} (max |logit| {scale})"
+    );
 
     // The Corrector path on wgpu gives probabilities that sum to 1.
     let mut probs = vec![0.0f32; 4 * side * side];

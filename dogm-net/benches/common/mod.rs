@@ -45,12 +45,20 @@ pub fn stacks(arch: &ArchConfig, b: usize, side: usize) -> Vec<f32> {
 
 /// Targets with every state present.
 pub fn targets(b: usize, side: usize) -> Vec<u8> {
-    (0..b * side * side).map(|i| ((i * 5 + i / side) % 13 % 4) as u8).collect()
+    (0..b * side * side)
+        .map(|i| ((i * 5 + i / side) % 13 % 4) as u8)
+        .collect()
 }
 
 /// A training batch.
 pub fn batch(arch: &ArchConfig, b: usize, side: usize) -> Batch {
-    match Batch::new(stacks(arch, b, side), targets(b, side), b, arch.in_channels(), side) {
+    match Batch::new(
+        stacks(arch, b, side),
+        targets(b, side),
+        b,
+        arch.in_channels(),
+        side,
+    ) {
         Ok(batch) => batch,
         Err(e) => panic!("bench batch: {e}"),
     }

@@ -15,9 +15,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{Context, Result};
 use burn::prelude::*;
 use clap::Parser;
-use npyz::WriterBuilder;
 use dogm_core::grid::GridSpec;
-use dogm_net::{ArchConfig, Batch, CheckpointMetadata, ClassWeights, DeviceChoice, Norm, Stem, TrainState};
+use dogm_net::{
+    ArchConfig, Batch, CheckpointMetadata, ClassWeights, DeviceChoice, Norm, Stem, TrainState,
+};
+use npyz::WriterBuilder;
 
 #[derive(Parser, Debug)]
 #[command(about = "Write a probe checkpoint and its logits for the Python checks")]
@@ -49,7 +51,8 @@ struct Args {
 }
 
 fn parse_enum<T: serde::de::DeserializeOwned>(s: &str, what: &str) -> Result<T> {
-    serde_json::from_value(serde_json::Value::String(s.to_owned())).with_context(|| format!("--{what} `{s}`"))
+    serde_json::from_value(serde_json::Value::String(s.to_owned()))
+        .with_context(|| format!("--{what} `{s}`"))
 }
 
 fn write_npy(path: &Path, shape: &[u64], data: &[f32]) -> Result<()> {
@@ -61,8 +64,10 @@ fn write_npy(path: &Path, shape: &[u64], data: &[f32]) -> Result<()> {
             .writer(&mut buf)
             .begin_nd()
             .with_context(|| format!("npy header for {}", path.display()))?;
-        w.extend(data.iter().copied()).with_context(|| format!("npy data for {}", path.display()))?;
-        w.finish().with_context(|| format!("npy finish for {}", path.display()))?;
+        w.extend(data.iter().copied())
+            .with_context(|| format!("npy data for {}", path.display()))?;
+        w.finish()
+            .with_context(|| format!("npy finish for {}", path.display()))?;
     }
     dogm_core::io::write_atomic(path, &buf).with_context(|| format!("writing {}", path.display()))
 }
@@ -83,8 +88,12 @@ fn main() -> Result<()> {
     let side = args.side;
     let grid = GridSpec::new(side as f32 * 0.2, 0.2).context("grid")?;
     let c = arch.in_channels();
-    let input: Vec<f32> = (0..c * side * side).map(|i| ((i * 37 % 101) as f32) / 101.0).collect();
-    let targets: Vec<u8> = (0..side * side).map(|i| ((i * 5 + i / side) % 13 % 4) as u8).collect();
+    let input: Vec<f32> = (0..c * side * side)
+        .map(|i| ((i * 37 % 101) as f32) / 101.0)
+        .collect();
+    let targets: Vec<u8> = (0..side * side)
+        .map(|i| ((i * 5 + i / side) % 13 % 4) as u8)
+        .collect();
 
     let dev = device.device()?;
     let mut st = TrainState::new(&arch, ClassWeights::uniform(true), &dev, 7)?;
@@ -101,11 +110,24 @@ fn main() -> Result<()> {
     };
     dogm_net::save_checkpoint(&ckpt, &st.model, &grid, &meta, None)
         .with_context(|| format!("saving {}", ckpt.display()))?;
-    let logits = st.inference_model().logits_host(&input, 1, side, &dev.clone().without_autodiff())?;
+    let logits =
+        st.inference_model()
+            .logits_host(&input, 1, side, &dev.clone().without_autodiff())?;
     let s = side as u64;
-    write_npy(&args.out.join("probe_input.npy"), &[1, c as u64, s, s], &input)?;
+    write_npy(
+        &args.out.join("probe_input.npy"),
+        &[1, c as u64, s, s],
+        &input,
+    )?;
     write_npy(&args.out.join("probe_logits.npy"), &[1, 4, s, s], &logits)?;
-    let n = Tensor::<1>::from_floats(logits.as_slice(), &Device::flex()).abs().max().into_scalar::<f32>();
-    println!("wrote {} (arch {:?}), probe {side}×{side}, max |logit| {n:.4}", ckpt.display(), arch);
+    let n = Tensor::<1>::from_floats(logits.as_slice(), &Device::flex())
+        .abs()
+        .max()
+        .into_scalar::<f32>();
+    println!(
+        "wrote {} (arch {:?}), probe {side}×{side}, max |logit| {n:.4}",
+        ckpt.display(),
+        arch
+    );
     Ok(())
 }
