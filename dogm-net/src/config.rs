@@ -332,8 +332,10 @@ mod tests {
             .unwrap_or_default();
         assert!(msg.contains("net.arch.dropout"), "{msg}");
 
-        let mut cfg = NetConfig::default();
-        cfg.device = "tpu".into();
+        let cfg = NetConfig {
+            device: "tpu".into(),
+            ..NetConfig::default()
+        };
         let msg = cfg
             .validate()
             .err()
