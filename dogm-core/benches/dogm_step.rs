@@ -6,7 +6,11 @@
 //! - the per-stage medians (shift, particle predict, ISM, update, particle update, total) over
 //!   100 warmed-up cycles for each thread count;
 //! - the number of heap allocations (and bytes) during 50 warmed-up steps, counted by a
-//!   `stats_alloc` global allocator — the step is meant to allocate nothing.
+//!   `stats_alloc` global allocator — the step is meant to allocate nothing;
+//! - with one thread, the median CPU time of the step (worker thread, `/proc/thread-self/
+//!   schedstat`), which does not grow when other processes load the machine;
+//! - the clustering stage (`Dogm::objects`, HDBSCAN; a separate call that allocates) with its
+//!   time and allocation count.
 //!
 //! Run: `cargo bench -p dogm-core --bench dogm_step`.
 
@@ -148,6 +152,17 @@ fn median(v: &mut [f64]) -> f64 {
     v[v.len() / 2]
 }
 
+/// CPU time (ns) the calling thread has run so far, from `/proc/thread-self/schedstat` (first
+/// field); `None` where that file does not exist. Reads into a stack buffer (no allocation).
+fn thread_cpu_ns() -> Option<u64> {
+    use std::io::Read;
+    let mut f = std::fs::File::open("/proc/thread-self/schedstat").ok()?;
+    let mut buf = [0u8; 96];
+    let n = f.read(&mut buf).ok()?;
+    let s = std::str::from_utf8(&buf[..n]).ok()?;
+    s.split_whitespace().next()?.parse().ok()
+}
+
 fn breakdown(threads: usize, inputs: &[CycleInput]) {
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads)
@@ -162,8 +177,13 @@ fn breakdown(threads: usize, inputs: &[CycleInput]) {
         }
         let mut t: Vec<StageTimings> = Vec::new();
         let mut particles = Vec::new();
+        let mut cpu_ms = Vec::new();
         for c in &inputs[warm..warm + 100] {
+            let c0 = thread_cpu_ns();
             dogm.step(c, &mut rng, None).expect("step");
+            if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
+                cpu_ms.push((b - a) as f64 * 1e-6);
+            }
             t.push(dogm.timings());
             particles.push(dogm.particles().len() as f64);
         }
@@ -180,6 +200,14 @@ fn breakdown(threads: usize, inputs: &[CycleInput]) {
             col(|s| s.total_s),
             median(&mut particles),
         );
+        if threads == 1 && !cpu_ms.is_empty() {
+            // With one rayon thread the whole step runs on this (worker) thread, so its CPU
+            // time is the step's cost without the waiting caused by other processes.
+            println!(
+                "  step CPU time of the worker thread (load-independent), median {:.2} ms",
+                median(&mut cpu_ms)
+            );
+        }
         let s = dogm.particle_stats();
         println!(
             "  last cycle: {} persistent, {} born, {} after resampling, dynamic mass {:.0}",
@@ -195,12 +223,18 @@ fn breakdown(threads: usize, inputs: &[CycleInput]) {
             "  allocations during 50 warmed-up steps: {} allocs, {} reallocs, {} bytes",
             st.allocations, st.reallocations, st.bytes_allocated
         );
+        // Clustering is a separate call (not part of `step`): the hdbscan crate allocates.
+        let region = Region::new(GLOBAL);
         let t0 = Instant::now();
         let objs = dogm.objects().expect("objects");
+        let dt = t0.elapsed().as_secs_f64() * 1e3;
+        let st = region.change();
         println!(
-            "  clustering (HDBSCAN over ≤ 4000 sampled particles): {:.1} ms, {} objects",
-            t0.elapsed().as_secs_f64() * 1e3,
-            objs.len()
+            "  clustering (objects(), HDBSCAN over ≤ 4000 sampled particles): {dt:.1} ms, {} \
+             objects, {} allocs / {} bytes (inside objects(), not step)",
+            objs.len(),
+            st.allocations,
+            st.bytes_allocated
         );
     });
 }

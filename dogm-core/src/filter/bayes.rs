@@ -58,23 +58,26 @@ pub fn clamp_normalise(
     let s = p[0] + p[1] + p[2] + p[3];
     let ok = s > 0.0 && s < f32::INFINITY;
     let inv = 1.0 / s;
-    let q = p.map(|v| (v * inv).clamp(p_min, p_max));
+    // `max`/`min` equal `clamp` for the finite values that matter (a NaN here means `!ok`).
+    let q = p.map(|v| (v * inv).max(p_min).min(p_max));
     let sum = q[0] + q[1] + q[2] + q[3];
     let n = NUM_STATES as f32;
     // Excess: shrink the headroom above p_min; deficit: shrink the headroom below p_max.
-    let f_hi = (1.0 - n * p_min) / (sum - n * p_min);
-    let f_lo = (n * p_max - 1.0) / (n * p_max - sum);
+    let excess = sum > 1.0;
+    let (num, den) = if excess {
+        (1.0 - n * p_min, sum - n * p_min)
+    } else {
+        (n * p_max - 1.0, n * p_max - sum)
+    };
+    let f = num / den;
     let mut out = [0.0f32; NUM_STATES];
     for k in 0..NUM_STATES {
-        let hi = p_min + (q[k] - p_min) * f_hi;
-        let lo = p_max - (p_max - q[k]) * f_lo;
-        let v = if sum > 1.0 {
-            hi
-        } else if sum < 1.0 {
-            lo
+        let v = if excess {
+            p_min + (q[k] - p_min) * f
         } else {
-            q[k]
+            p_max - (p_max - q[k]) * f
         };
+        let v = if sum == 1.0 { q[k] } else { v };
         out[k] = if ok { v } else { fallback[k] };
     }
     out
@@ -94,15 +97,36 @@ pub(crate) fn predict_update(
     p_max: f32,
     prior: [f32; NUM_STATES],
 ) {
+    // Two monomorphic loops, so that neither carries the coupling test.
+    if kappa > 0.0 {
+        predict_update_impl::<true>(p, l, m_pred, t, kappa, p_min, p_max, prior);
+    } else {
+        predict_update_impl::<false>(p, l, m_pred, t, kappa, p_min, p_max, prior);
+    }
+}
+
+#[allow(clippy::too_many_arguments)]
+#[inline(always)]
+fn predict_update_impl<const COUPLED: bool>(
+    p: [&mut [f32]; NUM_STATES],
+    l: [&[f32]; NUM_STATES],
+    m_pred: &[f32],
+    t: &[[f32; NUM_STATES]; NUM_STATES],
+    kappa: f32,
+    p_min: f32,
+    p_max: f32,
+    prior: [f32; NUM_STATES],
+) {
     let [p0, p1, p2, p3] = p;
     let n = p0.len();
     let (p1, p2, p3) = (&mut p1[..n], &mut p2[..n], &mut p3[..n]);
     let (l0, l1, l2, l3) = (&l[0][..n], &l[1][..n], &l[2][..n], &l[3][..n]);
     let m_pred = &m_pred[..n];
+    let t = *t;
     for i in 0..n {
         let x = [p0[i], p1[i], p2[i], p3[i]];
-        let mut q = predict(x, t);
-        if kappa > 0.0 {
+        let mut q = predict(x, &t);
+        if COUPLED {
             q[3] = q[3].max(kappa * m_pred[i].min(1.0));
         }
         q[0] *= l0[i];

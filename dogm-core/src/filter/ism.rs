@@ -180,7 +180,9 @@ impl MeasurementGrid {
         self.origin_cell = origin_cell;
         let chunk = super::par::CELL_CHUNK;
         self.lik.par_chunks_mut(chunk).for_each(|s| s.fill(1.0));
-        self.evidence.par_chunks_mut(chunk).for_each(|s| s.fill(false));
+        self.evidence
+            .par_chunks_mut(chunk)
+            .for_each(|s| s.fill(false));
         // Sparse entries: only the cells set last cycle.
         for &c in &self.occ_cells {
             let c = c as usize;
@@ -247,6 +249,21 @@ pub fn validate_input(input: &CycleInput) -> Result<(), FilterError> {
     Ok(())
 }
 
+/// Per-detection constants of the occupancy stamp.
+#[derive(Debug, Clone, Copy)]
+struct StampConsts {
+    res: f32,
+    side: usize,
+    r_lo2: f32,
+    r_hi2: f32,
+    t_max: f32,
+    inv_sr: f32,
+    inv_st: f32,
+    d2_max: f32,
+    gate: bool,
+    bore: [f32; 2],
+}
+
 /// The ISM: configuration, the FOV table, and scratch buffers (allocated once).
 #[derive(Debug, Clone)]
 pub struct Ism {
@@ -291,7 +308,7 @@ impl Ism {
             n_bins,
             fov_bins,
             free_bins: Vec::with_capacity(n_bins * 5),
-            occ_scratch: vec![0.0; n],
+            occ_scratch: vec![f32::INFINITY; n],
             det_scratch: vec![NO_DETECTION; n],
             touched: Vec::with_capacity(n),
             p,
@@ -395,9 +412,13 @@ impl Ism {
             let n_cells = self.spec.cells();
             for &c in &self.touched {
                 let c = c as usize;
-                let m = self.occ_scratch[c];
+                let d2 = self.occ_scratch[c];
                 let j = self.det_scratch[c];
-                self.occ_scratch[c] = 0.0;
+                self.occ_scratch[c] = f32::INFINITY;
+                let m = p_occ_max * (-0.5 * d2).exp();
+                if !(m > 0.0) {
+                    continue;
+                }
                 let g = &out.detections[j as usize];
                 let q = self.q_dyn(g);
                 let u0 = 0.25 * (1.0 - m);
@@ -522,20 +543,106 @@ impl Ism {
         let r_lo = (g.range_m - a).max(0.0);
         let (r_lo2, r_hi2) = (r_lo * r_lo, (g.range_m + a) * (g.range_m + a));
         let t_max = ang.tan();
-        let p_occ_max = self.p.p_occ_max;
         let side = side as usize;
+        let k = StampConsts {
+            res,
+            side,
+            r_lo2,
+            r_hi2,
+            t_max,
+            inv_sr,
+            inv_st,
+            d2_max,
+            gate,
+            bore,
+        };
+        // Wedge half-planes `a·qx + b·qy ≤ 0` (|cross| ≤ t·dot), as in `free_row`.
+        let wedge = [
+            (-g.dir[1] - t_max * g.dir[0], g.dir[0] - t_max * g.dir[1]),
+            (g.dir[1] - t_max * g.dir[0], -g.dir[0] - t_max * g.dir[1]),
+        ];
+        let to_col = |qx: f32| (qx + g.sensor_m[0]) / res - 0.5;
         for iy in iy0 as usize..=iy1 as usize {
             let qy = (iy as f32 + 0.5) * res - g.sensor_m[1];
-            for ix in ix0 as usize..=ix1 as usize {
+            // Conservative column spans of this row inside the annulus and the wedge (padded by
+            // a cell; the exact per-cell tests below decide, so the result is unchanged).
+            let outer = r_hi2 - qy * qy;
+            if outer < 0.0 {
+                continue;
+            }
+            let ro = outer.sqrt();
+            let (mut lo, mut hi) = (-ro, ro);
+            for (wa, wb) in wedge {
+                let rhs = -wb * qy;
+                if wa > 0.0 {
+                    hi = hi.min(rhs / wa);
+                } else if wa < 0.0 {
+                    lo = lo.max(rhs / wa);
+                } else if rhs < 0.0 {
+                    lo = f32::INFINITY;
+                }
+            }
+            if !(lo <= hi) {
+                continue;
+            }
+            let inner = r_lo2 - qy * qy;
+            let ri = if inner > 0.0 { inner.sqrt() } else { 0.0 };
+            let mut spans = [(lo, hi), (1.0, 0.0)];
+            if ri > 0.0 {
+                spans = [(lo, hi.min(-ri)), (lo.max(ri), hi)];
+            }
+            let mut next = ix0;
+            for (a_m, b_m) in spans {
+                if !(a_m <= b_m) {
+                    continue;
+                }
+                let c0 = ((to_col(a_m).floor() as i64) - 1).max(next);
+                let c1 = ((to_col(b_m).ceil() as i64) + 1).min(ix1);
+                if c0 > c1 {
+                    continue;
+                }
+                next = c1 + 1;
+                for ix in c0 as usize..=c1 as usize {
+                    self.stamp_cell(j, g, ix, iy, qy, &k);
+                }
+            }
+        }
+    }
+
+    /// One cell of [`Self::stamp_occupancy`] (exact tests and the max-scatter).
+    #[inline(always)]
+    fn stamp_cell(
+        &mut self,
+        j: u32,
+        g: &DetectionGeometry,
+        ix: usize,
+        iy: usize,
+        qy: f32,
+        k: &StampConsts,
+    ) {
+        let StampConsts {
+            res,
+            side,
+            r_lo2,
+            r_hi2,
+            t_max,
+            inv_sr,
+            inv_st,
+            d2_max,
+            gate,
+            bore,
+        } = *k;
+        {
+            {
                 let qx = (ix as f32 + 0.5) * res - g.sensor_m[0];
                 let r2 = qx * qx + qy * qy;
                 if r2 < r_lo2 || r2 > r_hi2 {
-                    continue;
+                    return;
                 }
                 let dot = g.dir[0] * qx + g.dir[1] * qy;
                 let cross = g.dir[0] * qy - g.dir[1] * qx;
                 if dot <= 0.0 || cross.abs() > t_max * dot {
-                    continue;
+                    return;
                 }
                 let rq = r2.sqrt();
                 let tr = (rq - g.range_m) * inv_sr;
@@ -549,26 +656,25 @@ impl Ism {
                 let tt = dth * inv_st;
                 let d2 = tr * tr + tt * tt;
                 if d2 > d2_max {
-                    continue;
+                    return;
                 }
                 if gate {
                     let xs = bore[0] * qx + bore[1] * qy;
                     let ys = bore[0] * qy - bore[1] * qx;
                     if rq > self.fov_range(xs, ys) {
-                        continue;
+                        return;
                     }
                 }
-                let o = p_occ_max * (-0.5 * d2).exp();
+                // The scratch keeps the smallest d² (= the largest footprint value, computed
+                // once per cell in `compute`); +∞ marks an untouched cell.
                 let c = ix + side * iy;
                 let cur = self.occ_scratch[c];
-                if cur == 0.0 {
-                    if o > 0.0 {
-                        self.touched.push(c as u32);
-                        self.occ_scratch[c] = o;
-                        self.det_scratch[c] = j;
-                    }
-                } else if o > cur || (o == cur && j < self.det_scratch[c]) {
-                    self.occ_scratch[c] = o;
+                if cur == f32::INFINITY {
+                    self.touched.push(c as u32);
+                    self.occ_scratch[c] = d2;
+                    self.det_scratch[c] = j;
+                } else if d2 < cur || (d2 == cur && j < self.det_scratch[c]) {
+                    self.occ_scratch[c] = d2;
                     self.det_scratch[c] = j;
                 }
             }

@@ -465,7 +465,11 @@ impl City {
             let mut c = start;
             for k in 0..n_roads {
                 let arterial = k % 4 == 2;
-                let lanes = if arterial || rng.random_bool(0.25) { 2 } else { 1 };
+                let lanes = if arterial || rng.random_bool(0.25) {
+                    2
+                } else {
+                    1
+                };
                 roads.push(RoadLine {
                     coord: c,
                     lanes_per_dir: lanes,
@@ -490,10 +494,7 @@ impl City {
                 offset_s: 0.0,
             };
             let off = rng.random_range(0.0..s.cycle_s());
-            signals.push(Signal {
-                offset_s: off,
-                ..s
-            });
+            signals.push(Signal { offset_s: off, ..s });
         }
         let mut blocks = Vec::new();
         for j in 0..ew.len() - 1 {
@@ -600,8 +601,8 @@ impl City {
     /// `(start, end)` in travel order.
     pub fn edge_span(&self, e: &Edge) -> (f64, f64) {
         let a = self.crossing_coord(e.axis, e.seg) + self.crossing_road(e.axis, e.seg).curb();
-        let b = self.crossing_coord(e.axis, e.seg + 1)
-            - self.crossing_road(e.axis, e.seg + 1).curb();
+        let b =
+            self.crossing_coord(e.axis, e.seg + 1) - self.crossing_road(e.axis, e.seg + 1).curb();
         if e.dir > 0 { (a, b) } else { (b, a) }
     }
 
@@ -899,8 +900,8 @@ fn build_statics(
             let side_n = perp(along);
             for seg in 0..city.crossings(axis) - 1 {
                 let a = city.crossing_coord(axis, seg) + city.crossing_road(axis, seg).curb();
-                let b = city.crossing_coord(axis, seg + 1)
-                    - city.crossing_road(axis, seg + 1).curb();
+                let b =
+                    city.crossing_coord(axis, seg + 1) - city.crossing_road(axis, seg + 1).curb();
                 if b - a < 5.0 {
                     continue;
                 }

@@ -261,7 +261,10 @@ fn positive(key: &str, v: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v > 0.0 {
         Ok(())
     } else {
-        Err(invalid(key, format!("must be positive and finite, got {v}")))
+        Err(invalid(
+            key,
+            format!("must be positive and finite, got {v}"),
+        ))
     }
 }
 
@@ -277,7 +280,10 @@ fn probability(key: &str, v: f64) -> Result<(), ConfigError> {
     if (0.0..=1.0).contains(&v) {
         Ok(())
     } else {
-        Err(invalid(key, format!("must be a probability in [0, 1], got {v}")))
+        Err(invalid(
+            key,
+            format!("must be a probability in [0, 1], got {v}"),
+        ))
     }
 }
 
@@ -287,7 +293,10 @@ fn range(key: &str, r: [f64; 2]) -> Result<(), ConfigError> {
     } else {
         Err(invalid(
             key,
-            format!("must be [lo, hi] with 0 < lo ≤ hi, got [{}, {}]", r[0], r[1]),
+            format!(
+                "must be [lo, hi] with 0 < lo ≤ hi, got [{}, {}]",
+                r[0], r[1]
+            ),
         ))
     }
 }
@@ -314,10 +323,7 @@ impl SynthConfig {
         {
             return Err(invalid(
                 "name",
-                format!(
-                    "must be 1–40 characters of [a-z0-9-], got {:?}",
-                    self.name
-                ),
+                format!("must be 1–40 characters of [a-z0-9-], got {:?}", self.name),
             ));
         }
         if self.scenes == 0 || self.scenes > 9999 {
@@ -372,7 +378,10 @@ impl SynthConfig {
         }
         non_negative("warmup_s", self.warmup_s)?;
         if self.warmup_s > 60.0 {
-            return Err(invalid("warmup_s", format!("must be ≤ 60, got {}", self.warmup_s)));
+            return Err(invalid(
+                "warmup_s",
+                format!("must be ≤ 60, got {}", self.warmup_s),
+            ));
         }
         positive("annotation_range_m", self.annotation_range_m)?;
         let min_pcd = crate::dataset::pcd::header(self.radar.max_points).len()
@@ -406,7 +415,10 @@ impl TrafficConfig {
         if self.ego_speed_mps[1] > 20.0 {
             return Err(invalid(
                 "traffic.ego_speed_mps",
-                format!("urban ego speed must be ≤ 20 m/s, got {}", self.ego_speed_mps[1]),
+                format!(
+                    "urban ego speed must be ≤ 20 m/s, got {}",
+                    self.ego_speed_mps[1]
+                ),
             ));
         }
         probability("traffic.ego_turn_prob", self.ego_turn_prob)?;
@@ -500,7 +512,10 @@ impl RadarModelConfig {
         if !self.range_rate_bias_mps.is_finite() || self.range_rate_bias_mps.abs() > 5.0 {
             return Err(invalid(
                 "radar.range_rate_bias_mps",
-                format!("must be finite with |bias| ≤ 5, got {}", self.range_rate_bias_mps),
+                format!(
+                    "must be finite with |bias| ≤ 5, got {}",
+                    self.range_rate_bias_mps
+                ),
             ));
         }
         non_negative(

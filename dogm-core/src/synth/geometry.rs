@@ -349,7 +349,9 @@ mod tests {
         };
         assert!(b.contains(V2::new(10.9, 1.9)));
         assert!(!b.contains(V2::new(11.1, 0.0)));
-        let t = b.ray_hit(V2::zeros(), V2::new(1.0, 0.0)).unwrap_or(f64::NAN);
+        let t = b
+            .ray_hit(V2::zeros(), V2::new(1.0, 0.0))
+            .unwrap_or(f64::NAN);
         assert!((t - 9.0).abs() < 1e-12);
     }
 

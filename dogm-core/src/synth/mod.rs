@@ -58,18 +58,33 @@ use scene::{CHANNELS, GlobalTokens, SceneContext, SceneOutput};
 /// The 23 nuScenes categories (name, our description).
 pub const CATEGORIES: [(&str, &str); 23] = [
     ("animal", "All animals."),
-    ("human.pedestrian.adult", "Adult walking, standing or sitting."),
+    (
+        "human.pedestrian.adult",
+        "Adult walking, standing or sitting.",
+    ),
     ("human.pedestrian.child", "Child walking or standing."),
-    ("human.pedestrian.construction_worker", "Person working in a construction zone."),
-    ("human.pedestrian.personal_mobility", "Person on a scooter, skateboard or segway."),
+    (
+        "human.pedestrian.construction_worker",
+        "Person working in a construction zone.",
+    ),
+    (
+        "human.pedestrian.personal_mobility",
+        "Person on a scooter, skateboard or segway.",
+    ),
     ("human.pedestrian.police_officer", "Police officer."),
     ("human.pedestrian.stroller", "Stroller."),
     ("human.pedestrian.wheelchair", "Wheelchair."),
     ("movable_object.barrier", "Temporary road barrier."),
     ("movable_object.debris", "Debris on the road."),
-    ("movable_object.pushable_pullable", "Bins, carts and other objects pushed or pulled."),
+    (
+        "movable_object.pushable_pullable",
+        "Bins, carts and other objects pushed or pulled.",
+    ),
     ("movable_object.trafficcone", "Traffic cone."),
-    ("static_object.bicycle_rack", "Rack holding parked bicycles."),
+    (
+        "static_object.bicycle_rack",
+        "Rack holding parked bicycles.",
+    ),
     ("vehicle.bicycle", "Bicycle, ridden or parked."),
     ("vehicle.bus.bendy", "Articulated bus."),
     ("vehicle.bus.rigid", "Rigid bus."),
@@ -85,21 +100,43 @@ pub const CATEGORIES: [(&str, &str); 23] = [
 /// The 8 nuScenes attributes (name, our description).
 pub const ATTRIBUTES: [(&str, &str); 8] = [
     ("vehicle.moving", "Vehicle is moving."),
-    ("vehicle.stopped", "Vehicle is stationary for a moment (lights, traffic) with a driver."),
+    (
+        "vehicle.stopped",
+        "Vehicle is stationary for a moment (lights, traffic) with a driver.",
+    ),
     ("vehicle.parked", "Vehicle is parked."),
     ("cycle.with_rider", "There is a rider on the cycle."),
     ("cycle.without_rider", "There is no rider on the cycle."),
-    ("pedestrian.sitting_lying_down", "Person is sitting or lying down."),
+    (
+        "pedestrian.sitting_lying_down",
+        "Person is sitting or lying down.",
+    ),
     ("pedestrian.standing", "Person is standing."),
     ("pedestrian.moving", "Person is moving."),
 ];
 
 /// The four visibility bins with the real nuScenes tokens.
 pub const VISIBILITY: [(&str, &str, &str); 4] = [
-    ("1", "v0-40", "visibility of whole object is between 0 and 40%"),
-    ("2", "v40-60", "visibility of whole object is between 40 and 60%"),
-    ("3", "v60-80", "visibility of whole object is between 60 and 80%"),
-    ("4", "v80-100", "visibility of whole object is between 80 and 100%"),
+    (
+        "1",
+        "v0-40",
+        "visibility of whole object is between 0 and 40%",
+    ),
+    (
+        "2",
+        "v40-60",
+        "visibility of whole object is between 40 and 60%",
+    ),
+    (
+        "3",
+        "v60-80",
+        "visibility of whole object is between 60 and 80%",
+    ),
+    (
+        "4",
+        "v80-100",
+        "visibility of whole object is between 80 and 100%",
+    ),
 ];
 
 /// What [`generate`] wrote, with its statistics.
@@ -138,7 +175,12 @@ impl fmt::Display for Summary {
         let r = &self.radar;
         let b = &self.boxes;
         let share = |c: &[u64], k: usize| 100.0 * RadarStats::share(c, k);
-        writeln!(f, "synthetic dataset {} in {}", self.version, self.dataroot.display())?;
+        writeln!(
+            f,
+            "synthetic dataset {} in {}",
+            self.version,
+            self.dataroot.display()
+        )?;
         writeln!(
             f,
             "  scenes {} (train {}, val {}), samples {}, sample_data {}, instances {}, annotations {} ({:.1} s, seed {})",
@@ -164,7 +206,11 @@ impl fmt::Display for Summary {
             f,
             "  per keyframe (5 radars): {:.1} filtered points (min {}, max {}) [spec v1.0-mini: mean 196.8, min 97, max 323], {:.1} unfiltered",
             r.kept_per_keyframe(),
-            if r.keyframes > 0 { r.keyframe_kept_min } else { 0 },
+            if r.keyframes > 0 {
+                r.keyframe_kept_min
+            } else {
+                0
+            },
             r.keyframe_kept_max,
             r.keyframe_points as f64 / r.keyframes.max(1) as f64
         )?;
@@ -346,7 +392,10 @@ fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<(), SynthError> {
     std::fs::write(path, bytes).map_err(io_err(path))
 }
 
-fn write_png(path: &Path, encode: impl FnOnce(&mut Vec<u8>) -> image::ImageResult<()>) -> Result<(), SynthError> {
+fn write_png(
+    path: &Path,
+    encode: impl FnOnce(&mut Vec<u8>) -> image::ImageResult<()>,
+) -> Result<(), SynthError> {
     let mut bytes = Vec::new();
     encode(&mut bytes).map_err(|e| SynthError::Encode {
         path: path.to_path_buf(),
@@ -417,7 +466,12 @@ pub fn generate_with(out: &Path, cfg: &SynthConfig, opts: &Options) -> Result<Su
         .map(|c| Sensor {
             token: gtok.next_token(),
             channel: (*c).to_owned(),
-            modality: if c.starts_with("RADAR") { "radar" } else { "lidar" }.to_owned(),
+            modality: if c.starts_with("RADAR") {
+                "radar"
+            } else {
+                "lidar"
+            }
+            .to_owned(),
         })
         .collect();
     let map_tokens: Vec<String> = Location::ALL.iter().map(|_| gtok.next_token()).collect();

@@ -238,9 +238,17 @@ impl AngularBuffer {
         let end = self.az0 + n as f64 * self.bin;
         let (alo, ahi) = if ahi > std::f64::consts::PI {
             // Crosses ±π: behind the sensor, outside the buffer.
-            return if alo < end { Some((self.first_bin(alo), n - 1)) } else { None };
+            return if alo < end {
+                Some((self.first_bin(alo), n - 1))
+            } else {
+                None
+            };
         } else if alo < -std::f64::consts::PI {
-            return if ahi > self.az0 { Some((0, self.last_bin(ahi))) } else { None };
+            return if ahi > self.az0 {
+                Some((0, self.last_bin(ahi)))
+            } else {
+                None
+            };
         } else {
             (alo, ahi)
         };
@@ -347,7 +355,11 @@ impl AngularBuffer {
             // Narrower than a bin: test the centre ray.
             let az = b.center.y.atan2(b.center.x);
             let occ = self.occluder_range(az, owner);
-            return Some(if occ >= b.center.norm() - 0.3 { 1.0 } else { 0.0 });
+            return Some(if occ >= b.center.norm() - 0.3 {
+                1.0
+            } else {
+                0.0
+            });
         }
         Some(seen as f64 / total as f64)
     }
@@ -404,7 +416,10 @@ pub fn coverage(r: f64, az: f64) -> Option<(Beam, f64)> {
             return Some((Beam::Near, 1.0));
         }
         if r <= NEAR_RANGE_M {
-            return Some((Beam::Near, (NEAR_RANGE_M - r) / (NEAR_RANGE_M - NEAR_TAPER_M)));
+            return Some((
+                Beam::Near,
+                (NEAR_RANGE_M - r) / (NEAR_RANGE_M - NEAR_TAPER_M),
+            ));
         }
         return None;
     }
@@ -624,7 +639,11 @@ pub fn simulate_sweep(
         let vel_at = |p: V2| v_c + perp(p - n.fp.center) * omega;
         let base_rcs = ag.class.rcs_dbsm()
             + ag.rcs_offset_db
-            + if ag.class.is_cycle() && !ag.ridden { -3.0 } else { 0.0 }
+            + if ag.class.is_cycle() && !ag.ridden {
+                -3.0
+            } else {
+                0.0
+            }
             + if ag.sitting { -2.0 } else { 0.0 };
         let owner = agent_owner(ag.id);
         let small = ag.class.is_pedestrian()
@@ -795,8 +814,8 @@ pub fn simulate_sweep(
         } else {
             cfg.near_ref_range_m
         };
-        let snr_db = cfg.snr_ref_db + (c.rcs - 10.0) - 40.0 * (r / r_ref).log10()
-            + 10.0 * taper.log10();
+        let snr_db =
+            cfg.snr_ref_db + (c.rcs - 10.0) - 40.0 * (r / r_ref).log10() + 10.0 * taper.log10();
         let snr_lin = 10f64.powf(snr_db / 10.0);
         // Swerling I: received power (noise-normalised) is exponential with mean 1 + SNR.
         let e: f64 = Exp1.sample(rng);
@@ -1111,7 +1130,11 @@ mod tests {
             id,
             class: Class::Car,
             size: [1.9, 4.6, 1.7],
-            role: if speed > 0.0 { Role::Driver } else { Role::Parked },
+            role: if speed > 0.0 {
+                Role::Driver
+            } else {
+                Role::Parked
+            },
             rcs_offset_db: 0.0,
             sitting: false,
             ridden: false,
@@ -1246,8 +1269,7 @@ mod tests {
             .iter()
             .map(|p| {
                 let q = p.point;
-                ((q.x * q.vx_comp + q.y * q.vy_comp) as f64 / (q.x as f64).hypot(q.y as f64))
-                    .abs()
+                ((q.x * q.vx_comp + q.y * q.vy_comp) as f64 / (q.x as f64).hypot(q.y as f64)).abs()
             })
             .sum::<f64>()
             / pts.len() as f64;

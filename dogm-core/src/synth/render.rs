@@ -38,7 +38,10 @@ pub fn map_raster(city: &City) -> GrayImage {
         }
     }
     for r in &city.ns {
-        let (xa, xb) = ((r.coord - r.curb() - x0).round(), (r.coord + r.curb() - x0).round());
+        let (xa, xb) = (
+            (r.coord - r.curb() - x0).round(),
+            (r.coord + r.curb() - x0).round(),
+        );
         for col in (xa.max(0.0) as u32)..=(xb.min(w as f64 - 1.0) as u32) {
             for row in 0..h {
                 img.put_pixel(col, row, Luma([255]));
@@ -206,7 +209,11 @@ pub fn debug_image(frame: &DebugFrame, city: &City, extent_m: f64) -> RgbImage {
         } else if class.is_cycle() {
             [60, 220, 60]
         } else if class.is_vehicle() {
-            if *moving { [255, 150, 30] } else { [60, 100, 230] }
+            if *moving {
+                [255, 150, 30]
+            } else {
+                [60, 100, 230]
+            }
         } else {
             [230, 220, 40]
         };

@@ -104,7 +104,10 @@ mod tests {
         let mut g = TokenGen::new(7, Some(0));
         let t = g.next_token();
         assert_eq!(t.len(), 32);
-        assert!(t.chars().all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase()));
+        assert!(
+            t.chars()
+                .all(|c| c.is_ascii_hexdigit() && !c.is_ascii_uppercase())
+        );
         assert_ne!(t, g.next_token());
         assert_eq!(TokenGen::new(7, Some(0)).next_token(), t);
     }

@@ -39,7 +39,7 @@ use super::radar::{
 };
 use super::rng::{Stream, TokenGen, stream};
 use super::stats::{BoxStats, RadarStats};
-use super::traffic::{Agent, Class, Role, Traffic, TrackState, simulate};
+use super::traffic::{Agent, Class, Role, TrackState, Traffic, simulate};
 use crate::dataset::PointFilter;
 use crate::dataset::schema::{
     CalibratedSensor, EgoPose, Instance, Log, Sample, SampleAnnotation, SampleData, Scene,
@@ -246,7 +246,11 @@ fn occlusion_around(
                         buf.insert_segment(sensor.to_sensor(s.a), sensor.to_sensor(s.b), sid);
                         heights.insert(
                             sid,
-                            if s.kind == SegmentKind::Facade { 8.0 } else { 1.2 },
+                            if s.kind == SegmentKind::Facade {
+                                8.0
+                            } else {
+                                1.2
+                            },
                         );
                     }
                 }
@@ -282,7 +286,11 @@ fn lidar_scan(buf: &AngularBuffer, heights: &BTreeMap<u32, f64>, mount_z: f64) -
         let h = heights.get(&id).copied().unwrap_or(0.0);
         for (ring, e) in ELEV_DEG.iter().enumerate() {
             let te = e.to_radians().tan();
-            let r_ground = if te < 0.0 { mount_z / -te } else { f64::INFINITY };
+            let r_ground = if te < 0.0 {
+                mount_z / -te
+            } else {
+                f64::INFINITY
+            };
             let z_at_hit = mount_z + r_hit * te;
             let r = if r_hit.is_finite() && r_hit < 70.0 && (0.0..=h).contains(&z_at_hit) {
                 if r_ground < r_hit { r_ground } else { r_hit }
@@ -371,7 +379,8 @@ pub fn generate_scene(ctx: &SceneContext<'_>, index: usize) -> Result<SceneOutpu
         let mut times: Vec<i64> = Vec::new();
         let mut m: i64 = -2;
         loop {
-            let t = phase + m as f64 * period
+            let t = phase
+                + m as f64 * period
                 + cfg.radar_jitter_s * super::traffic::std_normal(&mut trng);
             if t > t_last + period {
                 break;
@@ -466,25 +475,30 @@ pub fn generate_scene(ctx: &SceneContext<'_>, index: usize) -> Result<SceneOutpu
         .flat_map(|r| (0..radar_stamps[r].len()).map(move |m| (r, m)))
         .collect();
     let pad = (cfg.pcd_file_bytes > 0).then_some(cfg.pcd_file_bytes);
-    let sweep_results: Vec<Result<(Vec<crate::dataset::RadarPoint>, Option<Vec<SimPoint>>), SynthError>> =
-        jobs.par_iter()
-            .map_init(Scratch::default, |scratch, &(r, m)| {
-                let st = radar_stamps[r][m];
-                let t = t_of(st.ts_us);
-                let ego = ego_track.at(t);
-                let sensor = SensorState::new(&ego, &mounts[r]);
-                let mut rng = stream(seed, Stream::Sweep, &[index as u64, r as u64, m as u64]);
-                let pts = simulate_sweep(&world, &sensor, t, &mut rng, scratch);
-                let records: Vec<crate::dataset::RadarPoint> =
-                    pts.iter().map(|p| p.point).collect();
-                let rel = radar_filename(&logfile, CHANNELS[r], st);
-                let bytes = crate::dataset::encode(&records, pad);
-                let path = ctx.out.join(&rel);
-                std::fs::write(&path, bytes).map_err(|source| SynthError::Io { path, source })?;
-                Ok((records, st.key.then_some(pts)))
-            })
-            .collect();
-    tracing::debug!(scene = index, secs = clock.elapsed().as_secs_f64(), "radar sweeps written");
+    let sweep_results: Vec<
+        Result<(Vec<crate::dataset::RadarPoint>, Option<Vec<SimPoint>>), SynthError>,
+    > = jobs
+        .par_iter()
+        .map_init(Scratch::default, |scratch, &(r, m)| {
+            let st = radar_stamps[r][m];
+            let t = t_of(st.ts_us);
+            let ego = ego_track.at(t);
+            let sensor = SensorState::new(&ego, &mounts[r]);
+            let mut rng = stream(seed, Stream::Sweep, &[index as u64, r as u64, m as u64]);
+            let pts = simulate_sweep(&world, &sensor, t, &mut rng, scratch);
+            let records: Vec<crate::dataset::RadarPoint> = pts.iter().map(|p| p.point).collect();
+            let rel = radar_filename(&logfile, CHANNELS[r], st);
+            let bytes = crate::dataset::encode(&records, pad);
+            let path = ctx.out.join(&rel);
+            std::fs::write(&path, bytes).map_err(|source| SynthError::Io { path, source })?;
+            Ok((records, st.key.then_some(pts)))
+        })
+        .collect();
+    tracing::debug!(
+        scene = index,
+        secs = clock.elapsed().as_secs_f64(),
+        "radar sweeps written"
+    );
     let mut radar = RadarStats::default();
     let mut kf_points: Vec<Vec<SimPoint>> = vec![Vec::new(); n_kf];
     let mut kf_kept = vec![0u64; n_kf];
@@ -533,7 +547,8 @@ pub fn generate_scene(ctx: &SceneContext<'_>, index: usize) -> Result<SceneOutpu
         let t = t_of(ts);
         let ego = ego_track.at(t);
         let sensor = SensorState::new(&ego, &lm);
-        let (buf, _) = occlusion_around(city, &traffic.agents, &sensor, t, range + 30.0, 180.0, 0.5);
+        let (buf, _) =
+            occlusion_around(city, &traffic.agents, &sensor, t, range + 30.0, 180.0, 0.5);
         let mut m = BTreeMap::new();
         for (i, a) in traffic.agents.iter().enumerate() {
             if a.role == Role::Ego {
@@ -554,7 +569,11 @@ pub fn generate_scene(ctx: &SceneContext<'_>, index: usize) -> Result<SceneOutpu
         vis.push(m);
     }
 
-    tracing::debug!(scene = index, secs = clock.elapsed().as_secs_f64(), "lidar and visibility done");
+    tracing::debug!(
+        scene = index,
+        secs = clock.elapsed().as_secs_f64(),
+        "lidar and visibility done"
+    );
     // --- Annotations.
     let mut boxes = BoxStats::default();
     let mut arng = stream(seed, Stream::Annotation, &[index as u64]);
@@ -578,10 +597,7 @@ pub fn generate_scene(ctx: &SceneContext<'_>, index: usize) -> Result<SceneOutpu
                 continue;
             }
             let st = a.track.at(t);
-            let num_radar = kf_points[k]
-                .iter()
-                .filter(|p| fp.contains(p.world))
-                .count() as u32;
+            let num_radar = kf_points[k].iter().filter(|p| fp.contains(p.world)).count() as u32;
             // Lidar count: angular density × visible projected area / r².
             let d = fp.center - lidar.pos;
             let r = d.norm().max(1.0);
@@ -680,10 +696,15 @@ pub fn generate_scene(ctx: &SceneContext<'_>, index: usize) -> Result<SceneOutpu
 
     // --- sample_data and ego_pose.
     let mut tables = SceneTables::default();
-    let tilt_phases: [f64; 4] = std::array::from_fn(|_| srng.random_range(0.0..std::f64::consts::TAU));
+    let tilt_phases: [f64; 4] =
+        std::array::from_fn(|_| srng.random_range(0.0..std::f64::consts::TAU));
     let tilt_sd = cfg.ego_tilt_sd_deg.to_radians();
     for (c, channel) in CHANNELS.iter().enumerate() {
-        let stamps: &[Stamp] = if c < 5 { &radar_stamps[c] } else { &lidar_stamps };
+        let stamps: &[Stamp] = if c < 5 {
+            &radar_stamps[c]
+        } else {
+            &lidar_stamps
+        };
         let sd_tokens: Vec<String> = stamps.iter().map(|_| tok.next_token()).collect();
         for (m, st) in stamps.iter().enumerate() {
             let ep_token = tok.next_token();
@@ -835,7 +856,13 @@ fn describe(traffic: &Traffic, city: &City, boxes: &BoxStats) -> String {
     if count("human.pedestrian.adult") > 0 {
         parts.push("peds".into());
     }
-    if boxes.per_attribute.get("vehicle.parked").copied().unwrap_or(0) > 0 {
+    if boxes
+        .per_attribute
+        .get("vehicle.parked")
+        .copied()
+        .unwrap_or(0)
+        > 0
+    {
         parts.push("parked cars".into());
     }
     if count("vehicle.bicycle") > 0 {

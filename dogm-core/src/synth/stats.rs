@@ -117,7 +117,10 @@ impl RadarStats {
         if let Some(pr) = self.per_radar.get_mut(radar) {
             pr[0] += 1;
             pr[1] += points.len() as u64;
-            pr[2] += points.iter().filter(|p| PointFilter::Default.keeps(p)).count() as u64;
+            pr[2] += points
+                .iter()
+                .filter(|p| PointFilter::Default.keeps(p))
+                .count() as u64;
         }
         if points.len() >= max_points {
             self.saturated_sweeps += 1;
@@ -146,7 +149,10 @@ impl RadarStats {
                 self.range_hist_rear[(r.floor() as usize).min(RANGE_BINS - 1)] += 1;
             }
         }
-        let kept: Vec<&RadarPoint> = points.iter().filter(|p| PointFilter::Default.keeps(p)).collect();
+        let kept: Vec<&RadarPoint> = points
+            .iter()
+            .filter(|p| PointFilter::Default.keeps(p))
+            .collect();
         for (i, p) in kept.iter().enumerate() {
             let nn = kept
                 .iter()

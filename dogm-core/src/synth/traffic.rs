@@ -18,9 +18,7 @@
 use rand::Rng;
 use rand_distr::{Distribution, Poisson, StandardNormal};
 
-use super::city::{
-    Axis, BlockKind, City, Edge, Light, PARKING_W, Turn,
-};
+use super::city::{Axis, BlockKind, City, Edge, Light, PARKING_W, Turn};
 use super::config::SynthConfig;
 use super::geometry::{OrientedBox, Path, V2, perp, unit, wrap_angle};
 use super::rng::SynthRng;
@@ -190,9 +188,11 @@ impl Class {
                     4
                 }
             }
-            Class::Truck | Class::BusRigid | Class::BusBendy | Class::Trailer | Class::Construction => {
-                rng.random_range(2..=6)
-            }
+            Class::Truck
+            | Class::BusRigid
+            | Class::BusBendy
+            | Class::Trailer
+            | Class::Construction => rng.random_range(2..=6),
             Class::BicycleRack => rng.random_range(1..=2),
             _ => 1,
         }
@@ -363,11 +363,19 @@ pub struct Traffic {
 #[derive(Debug, Clone, Copy, PartialEq)]
 enum Event {
     /// Stop line of intersection `node` for travel along `axis`, at arc length `s`.
-    StopLine { s: f64, node: (usize, usize), axis: Axis },
+    StopLine {
+        s: f64,
+        node: (usize, usize),
+        axis: Axis,
+    },
     /// Bus stop: dwell `dwell_s` at arc length `s`.
     BusStop { s: f64, dwell_s: f64 },
     /// Pedestrian crossing: wait at `s` until `axis` is green at `node`.
-    Crossing { s: f64, node: (usize, usize), axis: Axis },
+    Crossing {
+        s: f64,
+        node: (usize, usize),
+        axis: Axis,
+    },
     /// Pedestrian pause of `dur_s` at `s`.
     Pause { s: f64, dur_s: f64 },
 }
@@ -485,7 +493,12 @@ fn route_path(
         stop_points.push((lane_point(city, e, lane, stop), city.end_node(e), e.axis));
         if bus && k % 2 == 1 {
             let (a, b) = city.edge_span(e);
-            bus_points.push(lane_point(city, e, lane, a + (b - a) * rng.random_range(0.4..0.7)));
+            bus_points.push(lane_point(
+                city,
+                e,
+                lane,
+                a + (b - a) * rng.random_range(0.4..0.7),
+            ));
         }
         match edges.get(k + 1) {
             Some(n) if n.axis != e.axis => {
@@ -591,7 +604,11 @@ fn walk_route(
             }
             // Which road lies there and the neighbour block across it.
             let (road_coord, off, nb) = if out.y < -0.5 {
-                (city.ew[bj].coord, city.ew[bj].sidewalk_offset(), (bj > 0).then(|| (bi, bj - 1)))
+                (
+                    city.ew[bj].coord,
+                    city.ew[bj].sidewalk_offset(),
+                    (bj > 0).then(|| (bi, bj - 1)),
+                )
             } else if out.y > 0.5 {
                 (
                     city.ew[bj + 1].coord,
@@ -599,7 +616,11 @@ fn walk_route(
                     (bj + 1 < nby).then_some((bi, bj + 1)),
                 )
             } else if out.x < -0.5 {
-                (city.ns[bi].coord, city.ns[bi].sidewalk_offset(), (bi > 0).then(|| (bi - 1, bj)))
+                (
+                    city.ns[bi].coord,
+                    city.ns[bi].sidewalk_offset(),
+                    (bi > 0).then(|| (bi - 1, bj)),
+                )
             } else {
                 (
                     city.ns[bi + 1].coord,
@@ -640,7 +661,13 @@ fn walk_route(
                 .then_some((ni as usize, nj as usize))
         };
         let u: f64 = rng.random();
-        let choice = if u < 0.35 { 0 } else if u < 0.8 { 1 } else { 2 };
+        let choice = if u < 0.35 {
+            0
+        } else if u < 0.8 {
+            1
+        } else {
+            2
+        };
         let cross_dir = match choice {
             0 => Some(dir),
             2 => Some(-along_other),
@@ -872,7 +899,13 @@ impl Builder<'_> {
         }
         events.sort_by(|a, b| a.s().total_cmp(&b.s()));
         let p0 = path.at(0.0);
-        let id = self.push_agent(class, size, Role::Walker, Track::fixed(p0.pos, p0.heading), rng);
+        let id = self.push_agent(
+            class,
+            size,
+            Role::Walker,
+            Track::fixed(p0.pos, p0.heading),
+            rng,
+        );
         self.movers.push(Mover {
             agent: id,
             path,
@@ -1011,9 +1044,9 @@ pub fn simulate(
                     Class::Motorcycle
                 };
                 let v0 = match class {
-                    Class::BusRigid | Class::BusBendy | Class::Truck => pop_rng
-                        .random_range(tcfg.car_speed_mps[0]..=tcfg.car_speed_mps[1])
-                        * 0.85,
+                    Class::BusRigid | Class::BusBendy | Class::Truck => {
+                        pop_rng.random_range(tcfg.car_speed_mps[0]..=tcfg.car_speed_mps[1]) * 0.85
+                    }
                     _ => pop_rng.random_range(tcfg.car_speed_mps[0]..=tcfg.car_speed_mps[1]),
                 };
                 let v_init = v0 * pop_rng.random_range(0.0..1.0);
@@ -1079,15 +1112,27 @@ pub fn simulate(
             Axis::X => (pp.pos.y - r.coord).abs(),
             Axis::Y => (pp.pos.x - r.coord).abs(),
         };
-        let Some(road) = (0..roads.len()).min_by(|&i, &j| lat(&roads[i]).total_cmp(&lat(&roads[j])))
+        let Some(road) =
+            (0..roads.len()).min_by(|&i, &j| lat(&roads[i]).total_cmp(&lat(&roads[j])))
         else {
             continue;
         };
         let rl = roads[road].clone();
-        let d = axis.dir_vec(if (match axis { Axis::X => d.x, Axis::Y => d.y }) > 0.0 { 1 } else { -1 });
+        let d = axis.dir_vec(
+            if (match axis {
+                Axis::X => d.x,
+                Axis::Y => d.y,
+            }) > 0.0
+            {
+                1
+            } else {
+                -1
+            },
+        );
         let n_side = city.drive_normal(d);
         let zone_len = pop_rng.random_range(15.0..35.0);
-        let start = city.centre_point(axis, road, City::along(axis, pp.pos)) + n_side * rl.parking_offset();
+        let start =
+            city.centre_point(axis, road, City::along(axis, pp.pos)) + n_side * rl.parking_offset();
         // Keep the zone between intersections.
         let end = start + d * zone_len;
         if city.on_road(start + n_side * (rl.curb() + 1.0))
@@ -1109,7 +1154,10 @@ pub fn simulate(
                 Class::Barrier,
                 size,
                 Role::Static,
-                Track::fixed(start + d * (u + size[0] / 2.0), heading + std::f64::consts::FRAC_PI_2),
+                Track::fixed(
+                    start + d * (u + size[0] / 2.0),
+                    heading + std::f64::consts::FRAC_PI_2,
+                ),
                 pop_rng,
             );
             u += size[0] + 0.15;
@@ -1120,17 +1168,30 @@ pub fn simulate(
             let w = ((u + 10.0) / 10.0).clamp(0.0, 1.0);
             let p = start + d * u - n_side * (PARKING_W / 2.0 * w);
             let size = Class::TrafficCone.sample_size(pop_rng);
-            b.push_agent(Class::TrafficCone, size, Role::Static, Track::fixed(p, 0.0), pop_rng);
+            b.push_agent(
+                Class::TrafficCone,
+                size,
+                Role::Static,
+                Track::fixed(p, 0.0),
+                pop_rng,
+            );
             u += pop_rng.random_range(3.5..6.0);
         }
         if pop_rng.random_bool(0.6) {
             let size = Class::Construction.sample_size(pop_rng);
             let p = start + d * (zone_len / 2.0) + n_side * (PARKING_W / 2.0 + size[0] / 2.0);
-            let id = b.push_agent(Class::Construction, size, Role::Parked, Track::fixed(p, heading), pop_rng);
+            let id = b.push_agent(
+                Class::Construction,
+                size,
+                Role::Parked,
+                Track::fixed(p, heading),
+                pop_rng,
+            );
             b.agents[id].ridden = false;
         }
         for _ in 0..pop_rng.random_range(1..=2) {
-            let p = start + d * pop_rng.random_range(0.0..zone_len) + n_side * (PARKING_W / 2.0 + 0.6);
+            let p =
+                start + d * pop_rng.random_range(0.0..zone_len) + n_side * (PARKING_W / 2.0 + 0.6);
             if pop_rng.random_bool(0.5) {
                 let size = Class::Worker.sample_size(pop_rng);
                 b.push_agent(
@@ -1215,11 +1276,17 @@ pub fn simulate(
         // A bicycle rack with parked bicycles on the sidewalk.
         if pop_rng.random_bool(0.02) {
             let along = a + (bnd - a) * pop_rng.random_range(0.2..0.8);
-            let p = city.centre_point(e.axis, e.road, along)
-                + n_side * (r.curb() + r.sidewalk_w * 0.6);
+            let p =
+                city.centre_point(e.axis, e.road, along) + n_side * (r.curb() + r.sidewalk_w * 0.6);
             let yaw = d.y.atan2(d.x);
             let size = Class::BicycleRack.sample_size(pop_rng);
-            b.push_agent(Class::BicycleRack, size, Role::Static, Track::fixed(p, yaw), pop_rng);
+            b.push_agent(
+                Class::BicycleRack,
+                size,
+                Role::Static,
+                Track::fixed(p, yaw),
+                pop_rng,
+            );
             let nb = pop_rng.random_range(1..=4);
             for k in 0..nb {
                 let off = (k as f64 - (nb as f64 - 1.0) / 2.0) * 0.75;
@@ -1286,10 +1353,22 @@ pub fn simulate(
                 let side = pop_rng.random_range(0..4);
                 let u: f64 = pop_rng.random();
                 let (p, dir) = match side {
-                    0 => (V2::new(lp[0] + u * (lp[2] - lp[0]), lp[1]), V2::new(1.0, 0.0)),
-                    1 => (V2::new(lp[2], lp[1] + u * (lp[3] - lp[1])), V2::new(0.0, 1.0)),
-                    2 => (V2::new(lp[0] + u * (lp[2] - lp[0]), lp[3]), V2::new(-1.0, 0.0)),
-                    _ => (V2::new(lp[0], lp[1] + u * (lp[3] - lp[1])), V2::new(0.0, -1.0)),
+                    0 => (
+                        V2::new(lp[0] + u * (lp[2] - lp[0]), lp[1]),
+                        V2::new(1.0, 0.0),
+                    ),
+                    1 => (
+                        V2::new(lp[2], lp[1] + u * (lp[3] - lp[1])),
+                        V2::new(0.0, 1.0),
+                    ),
+                    2 => (
+                        V2::new(lp[0] + u * (lp[2] - lp[0]), lp[3]),
+                        V2::new(-1.0, 0.0),
+                    ),
+                    _ => (
+                        V2::new(lp[0], lp[1] + u * (lp[3] - lp[1])),
+                        V2::new(0.0, -1.0),
+                    ),
                 };
                 let dir = if pop_rng.random_bool(0.5) { dir } else { -dir };
                 if !ped_region.contains(p) {
@@ -1316,8 +1395,10 @@ pub fn simulate(
                 let min_len = v0 * span + 10.0;
                 let (verts, crossings, jpauses) =
                     walk_route(city, bi, bj, p + lateral, dir, min_len, jay, pop_rng);
-                let mut pauses: Vec<(V2, f64)> =
-                    jpauses.into_iter().map(|q| (q, pop_rng.random_range(0.5..2.5))).collect();
+                let mut pauses: Vec<(V2, f64)> = jpauses
+                    .into_iter()
+                    .map(|q| (q, pop_rng.random_range(0.5..2.5)))
+                    .collect();
                 if standing {
                     // Stands for a while, possibly the whole scene, then walks.
                     pauses.push((p + lateral, pop_rng.random_range(2.0..(span * 1.5))));
@@ -1391,7 +1472,10 @@ impl MoverGrid {
     }
     fn near(&self, p: V2, out: &mut Vec<usize>) {
         out.clear();
-        let (cx, cy) = ((p.x / self.cell).floor() as i64, (p.y / self.cell).floor() as i64);
+        let (cx, cy) = (
+            (p.x / self.cell).floor() as i64,
+            (p.y / self.cell).floor() as i64,
+        );
         for dy in -1..=1 {
             for dx in -1..=1 {
                 if let Some(v) = self.map.get(&(cx + dx, cy + dy)) {
@@ -1407,7 +1491,8 @@ fn idm_accel(idm: &Idm, v: f64, v0: f64, gap: Option<(f64, f64)>) -> f64 {
     let inter = match gap {
         Some((g, v_lead)) => {
             let dv = v - v_lead;
-            let s_star = idm.s0 + (v * idm.t_headway + v * dv / (2.0 * (idm.a * idm.b).sqrt())).max(0.0);
+            let s_star =
+                idm.s0 + (v * idm.t_headway + v * dv / (2.0 * (idm.a * idm.b).sqrt())).max(0.0);
             let g = g.max(0.1);
             (s_star / g).powi(2)
         }

@@ -35,7 +35,9 @@ pub struct Args {
 /// Runs `dogm synth`.
 pub fn run(args: Args) -> anyhow::Result<()> {
     let file = match &args.config {
-        Some(p) => ConfigFile::load(p).with_context(|| format!("loading config {}", p.display()))?,
+        Some(p) => {
+            ConfigFile::load(p).with_context(|| format!("loading config {}", p.display()))?
+        }
         None => ConfigFile::empty(),
     };
     let mut cfg: SynthConfig = file
@@ -50,7 +52,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if let Some(n) = args.name {
         cfg.name = n;
     }
-    cfg.validate().context("invalid synthetic dataset settings")?;
+    cfg.validate()
+        .context("invalid synthetic dataset settings")?;
     let summary = synth::generate_with(
         &args.out,
         &cfg,
