@@ -158,16 +158,21 @@ fn ten_thousand_random_cycles_keep_valid_probabilities() -> TestResult {
         } else {
             dogm.step(&input, &mut filter_rng, None)?
         };
-        if k % 500 == 0 {
-            check_map(map, p_min, p_max, k);
-        }
+        // Every cycle: probabilities sum to 1 ± 1e-5, stay in the clamp range, no NaN.
+        check_map(map, p_min, p_max, k);
         let p = dogm.particles();
         max_particles = max_particles.max(p.len());
         assert!(p.len() <= cfg.particles.max_particles);
-        if k % 500 == 0 {
-            for i in 0..p.len() {
-                assert!(p.x_m[i].is_finite() && p.vx_mps[i].is_finite() && p.weight[i] >= 0.0);
-            }
+        for i in 0..p.len() {
+            assert!(
+                p.x_m[i].is_finite()
+                    && p.y_m[i].is_finite()
+                    && p.vx_mps[i].is_finite()
+                    && p.vy_mps[i].is_finite()
+                    && p.weight[i].is_finite()
+                    && p.weight[i] >= 0.0,
+                "cycle {k}: particle {i} is not finite"
+            );
         }
     }
     check_map(dogm.map(), p_min, p_max, 10_000);

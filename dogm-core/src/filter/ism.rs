@@ -249,6 +249,25 @@ pub fn validate_input(input: &CycleInput) -> Result<(), FilterError> {
     Ok(())
 }
 
+/// One radar's occupancy footprints before they are merged into the measurement grid: the
+/// smallest `d²` per cell (+∞ = untouched), its detection, and the touched cells in order.
+#[derive(Debug, Clone)]
+struct RadarScratch {
+    d2: Vec<f32>,
+    det: Vec<u32>,
+    touched: Vec<u32>,
+}
+
+impl RadarScratch {
+    fn new(n: usize) -> Self {
+        RadarScratch {
+            d2: vec![f32::INFINITY; n],
+            det: vec![NO_DETECTION; n],
+            touched: Vec::with_capacity(n),
+        }
+    }
+}
+
 /// Per-detection constants of the occupancy stamp.
 #[derive(Debug, Clone, Copy)]
 struct StampConsts {
@@ -277,9 +296,8 @@ pub struct Ism {
     fov_bins: Vec<f32>,
     /// Free range per radar and u-bin (`radar·n_bins + b`).
     free_bins: Vec<f32>,
-    occ_scratch: Vec<f32>,
-    det_scratch: Vec<u32>,
-    touched: Vec<u32>,
+    /// Per-radar occupancy scratch (grown to the largest radar count seen, then reused).
+    scratch: Vec<RadarScratch>,
 }
 
 impl Ism {
@@ -308,9 +326,7 @@ impl Ism {
             n_bins,
             fov_bins,
             free_bins: Vec::with_capacity(n_bins * 5),
-            occ_scratch: vec![f32::INFINITY; n],
-            det_scratch: vec![NO_DETECTION; n],
-            touched: Vec::with_capacity(n),
+            scratch: (0..5).map(|_| RadarScratch::new(n)).collect(),
             p,
         }
     }
@@ -396,33 +412,50 @@ impl Ism {
             self.free_bins.extend_from_slice(&self.fov_bins);
         }
 
-        // Phase A: occupancy footprints per radar (sequential scatter), free-range blocking,
-        // association and d_meas.
-        for (r, view) in input.radars.iter().enumerate() {
-            let (sb, cb) = (view.yaw_world_rad as f32).sin_cos();
-            self.touched.clear();
-            for (j, g) in out.detections.iter().enumerate() {
-                if g.view as usize != r || !g.usable {
-                    continue;
-                }
-                self.stamp_occupancy(j as u32, g, [cb, sb]);
-                self.block_free(r, g);
-            }
-            let p_occ_max = self.p.p_occ_max;
-            let n_cells = self.spec.cells();
-            for &c in &self.touched {
+        // Phase A: occupancy footprints, one radar per task (each radar has its own scratch and
+        // free-range bins), then merged sequentially in radar order (deterministic products).
+        let n_cells = self.spec.cells();
+        while self.scratch.len() < n_radars {
+            self.scratch.push(RadarScratch::new(n_cells));
+        }
+        let mut scratch = std::mem::take(&mut self.scratch);
+        let mut free_bins = std::mem::take(&mut self.free_bins);
+        {
+            let this = &*self;
+            let dets = &out.detections;
+            scratch[..n_radars]
+                .par_iter_mut()
+                .zip(free_bins.par_chunks_mut(this.n_bins))
+                .enumerate()
+                .with_max_len(1)
+                .for_each(|(r, (sc, bins))| {
+                    let view = &input.radars[r];
+                    let (sb, cb) = (view.yaw_world_rad as f32).sin_cos();
+                    sc.touched.clear();
+                    for (j, g) in dets.iter().enumerate() {
+                        if g.view as usize != r || !g.usable {
+                            continue;
+                        }
+                        this.stamp_occupancy(sc, j as u32, g, [cb, sb]);
+                        this.block_free(bins, g);
+                    }
+                });
+        }
+        let p_occ_max = self.p.p_occ_max;
+        let eps = self.p.epsilon_l;
+        for (r, sc) in scratch[..n_radars].iter_mut().enumerate() {
+            for &c in &sc.touched {
                 let c = c as usize;
-                let d2 = self.occ_scratch[c];
-                let j = self.det_scratch[c];
-                self.occ_scratch[c] = f32::INFINITY;
+                let d2 = sc.d2[c];
+                let j = sc.det[c];
+                sc.d2[c] = f32::INFINITY;
                 let m = p_occ_max * (-0.5 * d2).exp();
-                if !(m > 0.0) {
+                if m.is_nan() || m <= 0.0 {
                     continue;
                 }
                 let g = &out.detections[j as usize];
                 let q = self.q_dyn(g);
                 let u0 = 0.25 * (1.0 - m);
-                let eps = self.p.epsilon_l;
                 let l = [
                     u0.max(eps),
                     u0.max(eps),
@@ -446,6 +479,8 @@ impl Ism {
                 }
             }
         }
+        self.scratch = scratch;
+        self.free_bins = free_bins;
         self.stamp_d_meas(fusion, out);
 
         // Phase B: free space, parallel over row blocks (each cell is independent).
@@ -520,7 +555,13 @@ impl Ism {
     /// `atan(cross/dot)` by its Taylor series for `|tan Δθ| < 0.25` (error < 1e-5 rad) and the
     /// library `atan` beyond. The per-cell FOV test only runs for footprints that reach the
     /// FOV's border.
-    fn stamp_occupancy(&mut self, j: u32, g: &DetectionGeometry, bore: [f32; 2]) {
+    fn stamp_occupancy(
+        &self,
+        sc: &mut RadarScratch,
+        j: u32,
+        g: &DetectionGeometry,
+        bore: [f32; 2],
+    ) {
         let res = self.spec.resolution_m;
         let side = self.spec.side() as i64;
         let n_sig = self.p.footprint_sigmas;
@@ -582,7 +623,7 @@ impl Ism {
                     lo = f32::INFINITY;
                 }
             }
-            if !(lo <= hi) {
+            if lo.partial_cmp(&hi).is_none_or(|o| o.is_gt()) {
                 continue;
             }
             let inner = r_lo2 - qy * qy;
@@ -593,7 +634,7 @@ impl Ism {
             }
             let mut next = ix0;
             for (a_m, b_m) in spans {
-                if !(a_m <= b_m) {
+                if a_m.partial_cmp(&b_m).is_none_or(|o| o.is_gt()) {
                     continue;
                 }
                 let c0 = ((to_col(a_m).floor() as i64) - 1).max(next);
@@ -603,7 +644,7 @@ impl Ism {
                 }
                 next = c1 + 1;
                 for ix in c0 as usize..=c1 as usize {
-                    self.stamp_cell(j, g, ix, iy, qy, &k);
+                    self.stamp_cell(sc, j, g, ix, iy, qy, &k);
                 }
             }
         }
@@ -611,8 +652,10 @@ impl Ism {
 
     /// One cell of [`Self::stamp_occupancy`] (exact tests and the max-scatter).
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn stamp_cell(
-        &mut self,
+        &self,
+        sc: &mut RadarScratch,
         j: u32,
         g: &DetectionGeometry,
         ix: usize,
@@ -668,21 +711,21 @@ impl Ism {
                 // The scratch keeps the smallest d² (= the largest footprint value, computed
                 // once per cell in `compute`); +∞ marks an untouched cell.
                 let c = ix + side * iy;
-                let cur = self.occ_scratch[c];
+                let cur = sc.d2[c];
                 if cur == f32::INFINITY {
-                    self.touched.push(c as u32);
-                    self.occ_scratch[c] = d2;
-                    self.det_scratch[c] = j;
-                } else if d2 < cur || (d2 == cur && j < self.det_scratch[c]) {
-                    self.occ_scratch[c] = d2;
-                    self.det_scratch[c] = j;
+                    sc.touched.push(c as u32);
+                    sc.d2[c] = d2;
+                    sc.det[c] = j;
+                } else if d2 < cur || (d2 == cur && j < sc.det[c]) {
+                    sc.d2[c] = d2;
+                    sc.det[c] = j;
                 }
             }
         }
     }
 
     /// Shortens radar `r`'s free range around one detection's bearing.
-    fn block_free(&mut self, r: usize, g: &DetectionGeometry) {
+    fn block_free(&self, bins: &mut [f32], g: &DetectionGeometry) {
         let half = self.p.free_azimuth_sigmas * g.sigma_azimuth_rad;
         let amax = self.p.max_half_angle_rad;
         let lo = (g.bearing_rad - half).max(-amax);
@@ -693,7 +736,6 @@ impl Ism {
         let stop = (g.range_m - self.p.free_range_sigmas * g.sigma_range_m).max(0.0);
         let b0 = self.bin(lo.tan().max(-self.u_max));
         let b1 = self.bin(hi.tan().min(self.u_max));
-        let bins = &mut self.free_bins[r * self.n_bins..(r + 1) * self.n_bins];
         for v in &mut bins[b0..=b1] {
             *v = v.min(stop);
         }
