@@ -249,6 +249,12 @@ pub struct LossConfig {
     pub ignore_unknown: bool,
     /// Weights are clipped to this value (rare classes would otherwise dominate). Default 50.
     pub max_class_weight: f32,
+    /// Undo the weighting's prior shift at inference [D]: a network trained with class weights
+    /// `w` estimates `p(c|x)·w_c` up to normalisation, so the corrector hands the fusion
+    /// `softmax(logits − ln w)` — calibrated probabilities — instead of `softmax(logits)`.
+    /// Without it, the fusion's confidence test (`c > c_min`) sees rare classes (dynamic)
+    /// inflated by their weight. Default `true`.
+    pub prior_correction: bool,
 }
 
 impl Default for LossConfig {
@@ -257,6 +263,7 @@ impl Default for LossConfig {
             weighting: WeightScheme::MedianFrequency,
             ignore_unknown: true,
             max_class_weight: 50.0,
+            prior_correction: true,
         }
     }
 }

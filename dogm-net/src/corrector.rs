@@ -11,6 +11,7 @@ use burn::tensor::activation::softmax;
 use crate::checkpoint::{LoadedCheckpoint, load_checkpoint_for};
 use crate::device::DeviceChoice;
 use crate::error::NetError;
+use crate::loss::ClassWeights;
 use crate::model::{DogmUNet, stacks_to_tensor, tensor_to_vec};
 use dogm_core::corrector::Corrector;
 use dogm_core::error::CorrectorError;
@@ -22,6 +23,8 @@ pub struct NetCorrector {
     model: DogmUNet,
     device: Device,
     grid: GridSpec,
+    /// `ln w_c` subtracted from the logits before the softmax (prior correction), if any.
+    logit_offset: Option<[f32; NUM_STATES]>,
 }
 
 impl NetCorrector {
@@ -34,11 +37,40 @@ impl NetCorrector {
             model,
             device,
             grid,
+            logit_offset: None,
         }
     }
 
+    /// Undoes the prior shift of a network trained with class weights `weights`: the
+    /// probabilities become `softmax(logits − ln w)` (see `LossConfig::prior_correction`).
+    /// Classes with a weight of 0 (ignored in the loss) or a non-finite weight are left as they
+    /// are.
+    pub fn with_prior_correction(mut self, weights: &ClassWeights) -> Self {
+        let mut offset = [0.0f32; NUM_STATES];
+        for (o, &w) in offset.iter_mut().zip(weights.weights.iter()) {
+            if w > 0.0 && w.is_finite() {
+                *o = w.ln();
+            }
+        }
+        self.logit_offset = Some(offset);
+        self
+    }
+
+    /// Plain `softmax(logits)` (no prior correction).
+    pub fn without_prior_correction(mut self) -> Self {
+        self.logit_offset = None;
+        self
+    }
+
+    /// The logit offsets of the prior correction, if it is on.
+    pub fn prior_correction(&self) -> Option<[f32; NUM_STATES]> {
+        self.logit_offset
+    }
+
     /// Loads a checkpoint for a run on `grid` with K = `history_len` (a checkpoint trained for
-    /// another grid or K is refused with the differences listed) onto `device`.
+    /// another grid or K is refused with the differences listed) onto `device`. The class
+    /// weights in its metadata switch the prior correction on
+    /// ([`Self::without_prior_correction`] turns it off).
     pub fn from_checkpoint(
         dir: &std::path::Path,
         grid: GridSpec,
@@ -46,8 +78,14 @@ impl NetCorrector {
         device: DeviceChoice,
     ) -> Result<Self, NetError> {
         let dev = device.device()?;
-        let LoadedCheckpoint { model, .. } = load_checkpoint_for(dir, &dev, &grid, history_len)?;
-        Ok(Self::new(model, grid, dev))
+        let LoadedCheckpoint {
+            model, metadata, ..
+        } = load_checkpoint_for(dir, &dev, &grid, history_len)?;
+        let c = Self::new(model, grid, dev);
+        Ok(match &metadata.class_weights {
+            Some(w) => c.with_prior_correction(w),
+            None => c,
+        })
     }
 
     /// The network.
@@ -58,7 +96,35 @@ impl NetCorrector {
     /// Class probabilities for one stack (`4K × side × side` → `4 × side × side`).
     pub fn probabilities(&self, stack: &[f32], side: usize) -> Result<Vec<f32>, NetError> {
         let x = stacks_to_tensor(stack, 1, self.model.arch.in_channels(), side, &self.device)?;
-        tensor_to_vec(softmax(self.model.forward(x), 1), "probabilities")
+        let Some(offset) = self.logit_offset else {
+            return tensor_to_vec(softmax(self.model.forward(x), 1), "probabilities");
+        };
+        // Prior correction on the host: 4 × side² values, negligible next to the network.
+        let mut logits = tensor_to_vec(self.model.forward(x), "logits")?;
+        let cells = side * side;
+        if logits.len() != NUM_STATES * cells {
+            return Err(NetError::Shape {
+                what: "logits".into(),
+                expected: format!("4 × {side} × {side}"),
+                found: format!("{} values", logits.len()),
+            });
+        }
+        for c in 0..cells {
+            let mut z = [0.0f32; NUM_STATES];
+            for (k, zk) in z.iter_mut().enumerate() {
+                *zk = logits[k * cells + c] - offset[k];
+            }
+            let m = z.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+            let mut sum = 0.0f32;
+            for zk in &mut z {
+                *zk = (*zk - m).exp();
+                sum += *zk;
+            }
+            for (k, zk) in z.iter().enumerate() {
+                logits[k * cells + c] = zk / sum;
+            }
+        }
+        Ok(logits)
     }
 }
 

@@ -80,3 +80,41 @@ fn wrong_grid_or_buffers_are_errors() -> TestResult {
     assert!(corr.correct(&grid, &stack, &mut short).is_err());
     Ok(())
 }
+
+#[test]
+fn prior_correction_divides_by_the_class_weights() -> TestResult {
+    // softmax(z − ln w) ∝ softmax(z) / w: the corrected probabilities are the plain ones divided
+    // by the class weight and renormalised per cell (weight 0 = not corrected).
+    let side = 9;
+    let (plain, grid, stack) = setup(side)?;
+    let weights = dogm_net::ClassWeights {
+        weights: [0.0, 0.5, 1.0, 8.0],
+        scheme: dogm_net::WeightScheme::MedianFrequency,
+        ignore_unknown: true,
+        counts: dogm_net::LabelCounts::default(),
+    };
+    let mut corrected = NetCorrector::new(plain.model().clone(), grid, Device::flex())
+        .with_prior_correction(&weights);
+    assert!(corrected.prior_correction().is_some());
+    let mut plain = plain;
+    let (mut p, mut q) = (vec![0.0; 4 * side * side], vec![0.0; 4 * side * side]);
+    plain.correct(&grid, &stack, &mut p)?;
+    corrected.correct(&grid, &stack, &mut q)?;
+    let n = side * side;
+    let divide = [1.0, 0.5, 1.0, 8.0];
+    for cell in 0..n {
+        let raw: Vec<f32> = (0..4).map(|k| p[k * n + cell] / divide[k]).collect();
+        let sum: f32 = raw.iter().sum();
+        for k in 0..4 {
+            let want = raw[k] / sum;
+            let got = q[k * n + cell];
+            assert!(
+                (want - got).abs() < 1e-5,
+                "cell {cell} class {k}: {got} vs {want}"
+            );
+        }
+    }
+    let back = corrected.without_prior_correction();
+    assert!(back.prior_correction().is_none());
+    Ok(())
+}

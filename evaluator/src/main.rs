@@ -182,7 +182,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .with_context(|| format!("--device {:?}", cli.device))?;
             let c = NetCorrector::from_checkpoint(dir, grid, dogm_cfg.history_len, device)
                 .with_context(|| format!("loading checkpoint {}", dir.display()))?;
-            Some(c)
+            let net_cfg: dogm_net::NetConfig = file.section("net")?;
+            Some(if net_cfg.loss.prior_correction {
+                c
+            } else {
+                c.without_prior_correction()
+            })
         }
     };
 

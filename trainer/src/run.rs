@@ -309,7 +309,8 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
     let done = progress.stages.len();
     let mut log = crate::log::MetricsLog::open(&out_dir, done)?;
     let mut replay = ReplayBuffer::default();
-    let mut prev_model: Option<DogmUNet> = None;
+    // The previous stage's network and the class weights it was trained with.
+    let mut prev_model: Option<(DogmUNet, ClassWeights)> = None;
     let mut steps_this_run = 0u64;
     let cycles_per_scene = |name: &String| -> u64 {
         dogm_core::dataset::scene_cycles(&db, name, &cycle_cfg)
@@ -325,9 +326,8 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
         let correctors: Vec<Option<Box<dyn Corrector>>> = train_names
             .iter()
             .map(|_| {
-                prev_model.as_ref().map(|m| {
-                    Box::new(NetCorrector::new(m.clone(), setup.grid, device.clone()))
-                        as Box<dyn Corrector>
+                prev_model.as_ref().map(|(m, w)| {
+                    Box::new(make_corrector(setup, m.clone(), w, &device)) as Box<dyn Corrector>
                 })
             })
             .collect();
@@ -367,7 +367,16 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
             // Already trained in an earlier invocation: take its checkpoint and go on.
             let dir = out_dir.join(stage_dir_name(stage));
             let loaded = load_checkpoint(&dir, &device)?;
-            prev_model = Some(loaded.model);
+            let weights =
+                loaded
+                    .metadata
+                    .class_weights
+                    .clone()
+                    .ok_or_else(|| TrainError::RunDir {
+                        path: dir.clone(),
+                        message: "checkpoint metadata has no class weights".into(),
+                    })?;
+            prev_model = Some((loaded.model, weights));
             continue;
         }
 
@@ -381,7 +390,7 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
         let stage_seed = mix(setup.train.seed, stage, 2);
         let mut state = match prev_model.take() {
             None => TrainState::new(&setup.net.arch, weights.clone(), &device, stage_seed)?,
-            Some(m) => {
+            Some((m, _)) => {
                 let s = TrainState::from_model(m, weights.clone(), &device);
                 s.device.seed(stage_seed);
                 s
@@ -468,7 +477,7 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
         // 3. Validate the hybrid (and the baseline, for reference) on the val split.
         let t_val = Instant::now();
         let model = state.inference_model();
-        let mut corrector = NetCorrector::new(model.clone(), setup.grid, device.clone());
+        let mut corrector = make_corrector(setup, model.clone(), &weights, &device);
         let eval_setup = EvalSetup {
             grid: setup.grid,
             eval: setup.eval.clone(),
@@ -525,7 +534,7 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
         let mut metadata = CheckpointMetadata {
             stage: Some(stage as u32),
             segment_s: Some(segment_s),
-            class_weights: Some(weights),
+            class_weights: Some(weights.clone()),
             dataset: eval_setup.dataset.clone(),
             steps: state.steps,
             ..CheckpointMetadata::default()
@@ -565,9 +574,24 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
                 val_s
             );
         }
-        prev_model = Some(model);
+        prev_model = Some((model, weights));
     }
     Ok(RunSummary { out_dir, progress })
+}
+
+/// The network in the loop, with the prior correction of `[net.loss]` for its class weights.
+fn make_corrector(
+    setup: &RunSetup,
+    model: DogmUNet,
+    weights: &ClassWeights,
+    device: &burn::prelude::Device,
+) -> NetCorrector {
+    let c = NetCorrector::new(model, setup.grid, device.clone());
+    if setup.net.loss.prior_correction {
+        c.with_prior_correction(weights)
+    } else {
+        c
+    }
 }
 
 fn fmt_opt(v: Option<f64>) -> String {
