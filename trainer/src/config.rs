@@ -28,7 +28,7 @@ pub struct TrainConfig {
     /// Side of the square random crops used for training (cells); 0 = the full grid. Default 0.
     pub crop_cells: usize,
     /// Also take samples at non-keyframe cycles with interpolated boxes (denser supervision).
-    /// Default false.
+    /// Default false. Not implemented yet: `true` is rejected by [`TrainConfig::validate`].
     pub dense_supervision: bool,
     /// Master seed: data order, crops, network init and the DOGM's particle RNG. Default 7.
     pub seed: u64,
@@ -111,6 +111,12 @@ impl TrainConfig {
         }
         if !(0.0..=1.0).contains(&self.replay_keep) {
             return Err(invalid("replay_keep", "must lie in 0..=1"));
+        }
+        if self.dense_supervision {
+            return Err(invalid(
+                "dense_supervision",
+                "samples at non-keyframe cycles (interpolated boxes) are not implemented yet; set it to false",
+            ));
         }
         if self.out_dir.is_empty() {
             return Err(invalid("out_dir", "must not be empty"));
