@@ -65,7 +65,6 @@ enum PaletteArg {
 #[derive(Debug, Parser)]
 #[command(
     name = "infer",
-    version,
     about = "Run the hybrid DOGM (network corrector + fusion) on a scene and write Fig.-4 panels"
 )]
 struct Args {
