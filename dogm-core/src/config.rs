@@ -94,6 +94,29 @@ impl ConfigFile {
             }
         })
     }
+
+    /// Writes `<dir>/config.toml`: the file's own text, or — for a run without a config file
+    /// (empty text) — `effective` (the sections the run actually used, defaults filled in)
+    /// serialised as TOML under a comment naming `tool`. Every output folder gets one of the two.
+    pub fn write_copy_or_effective<T: serde::Serialize>(
+        &self,
+        dir: &Path,
+        effective: &T,
+        tool: &str,
+    ) -> Result<(), ConfigError> {
+        if !self.text.is_empty() {
+            return self.write_copy(dir);
+        }
+        let path = dir.join("config.toml");
+        let text = toml::to_string(effective).map_err(|e| ConfigError::Invalid {
+            key: "(effective config)".to_owned(),
+            message: format!("cannot serialise it for {}: {e}", path.display()),
+        })?;
+        let out =
+            format!("# Effective config of this `{tool}` run (no --config was given).\n{text}");
+        crate::io::write_atomic(&path, out.as_bytes())
+            .map_err(|source| ConfigError::Io { path, source })
+    }
 }
 
 #[cfg(test)]

@@ -124,22 +124,15 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let out = &args.out;
     let kf_dir = out.join("keyframes");
     std::fs::create_dir_all(&kf_dir).with_context(|| format!("creating {}", kf_dir.display()))?;
-    if file.text.is_empty() {
-        let text = toml::to_string(&EffectiveConfig {
+    file.write_copy_or_effective(
+        out,
+        &EffectiveConfig {
             grid: &spec,
             dataset: &dataset,
             dogm: &dogm_cfg,
-        })
-        .context("serialising the effective config")?;
-        let header = "# Effective config of this `dogm run` (no --config was given).\n";
-        dogm_core::io::write_atomic(
-            &out.join("config.toml"),
-            format!("{header}{text}").as_bytes(),
-        )
-        .with_context(|| format!("writing {}", out.join("config.toml").display()))?;
-    } else {
-        file.write_copy(out)?;
-    }
+        },
+        "dogm run",
+    )?;
 
     let seed = params.seed;
     let mut dogm = Dogm::new(spec, params)?;
