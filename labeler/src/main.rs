@@ -57,13 +57,7 @@ fn known_scenes(db: &NuScenes) -> String {
 }
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("warn")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    dogm_core::io::init_tracing("warn");
     if let Err(e) = run(Cli::parse()) {
         eprintln!("labeler: error: {e:#}");
         std::process::exit(1);

@@ -40,13 +40,7 @@ struct Cli {
 }
 
 fn main() {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    dogm_core::io::init_tracing("info");
     if let Err(e) = main_inner(Cli::parse()) {
         eprintln!("trainer: error: {e:#}");
         std::process::exit(1);

@@ -162,13 +162,7 @@ fn rel(base: &Path, p: &Path) -> String {
 }
 
 fn main() -> Result<()> {
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    dogm_core::io::init_tracing("info");
     run(Args::parse())
 }
 
