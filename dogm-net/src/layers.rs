@@ -385,14 +385,17 @@ mod tests {
         let x = random([2, 4, 6, 10], &dev);
         let proj = random([2, 3, 3, 5], &dev);
         let mut reference: Option<(Tensor<4>, Tensor<4>, Tensor<4>)> = None;
+        // One set of weights for every implementation (the device RNG is process-global and
+        // other tests draw from it concurrently, so re-seeding per layer is not enough).
+        let base = Conv3x3::new(4, 3, 2, true, ConvImpl::Native, &dev);
         for imp in [
             ConvImpl::Native,
             ConvImpl::Gemm,
             ConvImpl::Hybrid,
             ConvImpl::Auto,
         ] {
-            dev.seed(7);
-            let conv = Conv3x3::new(4, 3, 2, true, imp, &dev);
+            let mut conv = base.clone();
+            conv.imp = imp;
             let xg = x.clone().require_grad();
             let y = conv.forward(xg.clone());
             let g = (y.clone() * proj.clone()).sum().backward();
