@@ -23,6 +23,11 @@ use crate::grid::GridSpec;
 pub trait Corrector: Send {
     /// K: how many maps (current + K−1 previous) the corrector reads.
     fn history_len(&self) -> usize;
+    /// Called by [`crate::filter::Dogm::step`] once per cycle, right before [`Corrector::correct`],
+    /// with the cycle's input (time, ego pose, sample_data token). The default ignores it; a
+    /// corrector that needs to know *when* it is (e.g. an oracle that looks up the ground-truth
+    /// boxes of the cycle) keeps what it needs here.
+    fn begin_cycle(&mut self, _input: &crate::input::CycleInput) {}
 
     /// Predicts corrected class probabilities for the current cycle.
     fn correct(

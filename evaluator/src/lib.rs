@@ -18,6 +18,7 @@ pub mod config;
 pub mod detection;
 pub mod error;
 pub mod grid_metrics;
+pub mod oracle;
 pub mod pipeline;
 pub mod reference;
 pub mod results;

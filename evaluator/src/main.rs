@@ -3,7 +3,8 @@
 //!
 //! ```text
 //! cargo run --release -p evaluator -- [--config configs/quick.toml] [--dataroot D] [--version V]
-//!     [--split val] [--scene NAME]... [--max-scenes N] [--checkpoint DIR] [--device flex] [--out DIR]
+//!     [--split val] [--scene NAME]... [--max-scenes N] [--checkpoint DIR | --baseline-only | --oracle]
+//!     [--device flex] [--out DIR]
 //! ```
 //!
 //! Prints the tables (Markdown, the paper's numbers as labelled reference rows) and writes
@@ -16,13 +17,15 @@ use std::time::Instant;
 use anyhow::{Context, bail};
 use clap::Parser;
 use dogm_core::config::ConfigFile;
+use dogm_core::corrector::Corrector;
 use dogm_core::dataset::{DatasetConfig, NuScenes, split_scenes};
 use dogm_core::filter::DogmConfig;
 use dogm_core::grid::GridSpec;
 use dogm_net::{DeviceChoice, NetCorrector};
+use evaluator::oracle::OracleCorrector;
 use evaluator::runner::{RunSettings, evaluate_dataset};
 use evaluator::{EvalConfig, EvalSetup, markdown, write_outputs};
-use labeler::LabelerConfig;
+use labeler::{Labeler, LabelerConfig};
 
 /// Tables II–IV of Ronecker et al. 2024 for the baseline DOGM (and the hybrid with --checkpoint).
 #[derive(Debug, Parser)]
@@ -53,6 +56,10 @@ struct Cli {
     /// Evaluate the baseline only, even if a trained checkpoint exists.
     #[arg(long, conflicts_with = "checkpoint")]
     baseline_only: bool,
+    /// Evaluate the hybrid with an oracle instead of a network: the labeler's ground truth at
+    /// every cycle, one-hot, through the same Table I fusion (the ceiling of the hybrid).
+    #[arg(long, conflicts_with_all = ["checkpoint", "baseline_only"])]
+    oracle: bool,
     /// Backend for the network: flex | ndarray | wgpu.
     #[arg(long, default_value = "flex")]
     device: String,
@@ -148,7 +155,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     // The checkpoint: --checkpoint, else the newest stage of the trainer's run directory
     // (unless --baseline-only). The network loads first, so a bad checkpoint fails before any
     // long run.
-    let checkpoint = match (&cli.checkpoint, cli.baseline_only) {
+    let checkpoint = match (&cli.checkpoint, cli.baseline_only || cli.oracle) {
         (Some(dir), _) => Some(dir.clone()),
         (None, true) => None,
         (None, false) => {
@@ -219,7 +226,15 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             eval_cfg.split
         );
     }
-    let with_hybrid = corrector.is_some();
+    let mut oracle = if cli.oracle {
+        let lab = Labeler::new(lab_cfg.clone())
+            .with_context(|| format!("{}: section [labeler]", cli.config.display()))?;
+        eprintln!("evaluator: hybrid with the oracle corrector (ground truth at every cycle)");
+        Some(OracleCorrector::new(&db, lab))
+    } else {
+        None
+    };
+    let with_hybrid = corrector.is_some() || oracle.is_some();
     let runs_total = names.len() * if with_hybrid { 2 } else { 1 };
     let bar = indicatif::ProgressBar::new(runs_total as u64);
     bar.set_style(
@@ -255,15 +270,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             params: &params,
             seed: dogm_cfg.seed,
         },
-        corrector
-            .as_mut()
-            .map(|c| c as &mut dyn dogm_core::corrector::Corrector),
+        match (&mut corrector, &mut oracle) {
+            (Some(c), _) => Some(c as &mut dyn Corrector),
+            (None, Some(o)) => Some(o as &mut dyn Corrector),
+            (None, None) => None,
+        },
         |scene, method| {
             bar.set_message(format!("{scene} {}", method.name()));
             bar.inc(1);
         },
     )?;
     bar.finish_and_clear();
+    let mut results = results;
+    if oracle.is_some() {
+        if let Some(m) = results.methods.get_mut(1) {
+            m.method = "hybrid (oracle network)".to_owned();
+        }
+        results.notes.push(
+            "hybrid (oracle network): the corrector is the labeler's ground truth at every DOGM cycle (boxes interpolated between keyframes, one-hot, confidence 1) through the Table I fusion: the ceiling of the hybrid, not a learned result".to_owned(),
+        );
+    }
 
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("creating output directory {}", out_dir.display()))?;

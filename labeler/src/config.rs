@@ -7,7 +7,7 @@
 //! dynamic_speed_mps = 0.5                        # speed < 0.5 m/s → static, otherwise dynamic
 //! categories = ["vehicle", "human.pedestrian"]   # all vehicles (incl. bicycles, motorcycles) and pedestrians
 //! nan_velocity = "static"                        # "static" | "dynamic" | "ignore"
-//! dynamic_outside_boxes = "keep"                 # "keep" | "static"
+//! dynamic_outside_boxes = "static"               # "static" | "keep"
 //! ```
 
 use dogm_core::error::ConfigError;
@@ -30,9 +30,16 @@ pub enum NanVelocity {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum OutsideDynamic {
-    /// Leave them dynamic: the paper's rules only change cells inside boxes. The default.
+    /// Leave them dynamic: only cells inside boxes change. Then every baseline dynamic cell
+    /// outside a box is right by construction, so the baseline's dynamic precision is ~100 % and
+    /// no corrector can raise it (paper Table II has 81.6 %).
     Keep,
-    /// Turn them static: no annotated object moves there (radar ghosts, clutter).
+    /// Turn them static (the default): "the classification of elements as static or dynamic is
+    /// based on their velocity in the ground truth data" (paper §III-B.2) — where no annotated
+    /// object moves, occupancy is static (radar clutter, ghosts, the trail a mover leaves).
+    /// Occupancy itself is never removed, matching Table I. Measured on synthetic-mini val with
+    /// an oracle corrector (`evaluator --oracle`), the fusion can then raise dynamic IoU by 6.9
+    /// points and precision from 54 % to 91 %; with `keep` the oracle *lowers* precision.
     Static,
 }
 
@@ -50,7 +57,7 @@ pub struct LabelerConfig {
     pub categories: Vec<String>,
     /// Boxes whose velocity is NaN. Default `static`.
     pub nan_velocity: NanVelocity,
-    /// Dynamic DOGMap cells outside every labelled box. Default `keep`.
+    /// Dynamic DOGMap cells outside every labelled box. Default `static` [D].
     pub dynamic_outside_boxes: OutsideDynamic,
 }
 
@@ -60,7 +67,7 @@ impl Default for LabelerConfig {
             dynamic_speed_mps: 0.5,
             categories: vec!["vehicle".to_owned(), "human.pedestrian".to_owned()],
             nan_velocity: NanVelocity::Static,
-            dynamic_outside_boxes: OutsideDynamic::Keep,
+            dynamic_outside_boxes: OutsideDynamic::Static,
         }
     }
 }

@@ -152,7 +152,11 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         write_map_npy(&cli.out.join(&map_file), map)?;
         write_png(
             &cli.out.join(&png_file),
-            &side_by_side(&grid, &[&s.labels, &gt.labels])?,
+            &side_by_side(
+                &grid,
+                &map.frame,
+                &[("DOGM", &s.labels), ("ground truth", &gt.labels)],
+            )?,
         )?;
         records.push(serde_json::json!({
             "index": k,
@@ -173,7 +177,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         "grid": grid,
         "labeler": lab_cfg,
         "nan_velocity": lab_cfg.nan_velocity,
-        "png": "left: DOGMap hard labels, right: ground truth; unknown gray, free green, static blue, dynamic yellow; x to the right, y up",
+        "png": "left: DOGMap hard labels, right: ground truth; unknown gray, free green, static blue, dynamic yellow; world frame, x (east) to the right, y (north) up",
         "keyframes": records,
     });
     let meta_path = cli.out.join("labels.json");

@@ -1,168 +1,111 @@
 //! Files the labeler writes: hard labels and DOGMaps as `.npy`, and paper-Fig.-2-style PNGs
-//! (the corrected DOGMap and its ground truth side by side).
+//! (the DOGMap and its ground truth side by side).
 //!
+//! A thin layer over dogm-core's writers, so that every crate writes the same formats:
 //! - Labels: `uint8`, shape `(H, W) = (side, side)`, row `iy`, column `ix` (the grid's layout),
-//!   values in [`dogm_core::grid::CellState`] channel order.
-//! - DOGMap: `float32`, shape `(4, H, W)`, channel-major exactly as [`DogMap::planes`].
-//! - PNG: one pixel per cell, `ix` to the right and `iy` upwards (image row `side − 1 − iy`), in
-//!   the paper's colours: unknown gray, free green, static blue, dynamic yellow; side-by-side
-//!   images are separated by a white bar.
+//!   values in [`dogm_core::grid::CellState`] channel order ([`dogm_core::npy::write_hw_u8`]).
+//! - DOGMap: `float32`, shape `(4, H, W)`, channel-major exactly as [`DogMap::planes`]
+//!   ([`dogm_core::npy::write_dogmap`]).
+//! - PNG: the paper's colours ([`dogm_core::render::Palette::Paper`]: unknown gray, free green,
+//!   static blue, dynamic yellow), oriented as [`Orientation::for_frame`] says (world maps north
+//!   up, ego views forward up), labelled panels side by side ([`compose_panels`]).
 //!
-//! `.npy` encoding uses `npyz`, PNG encoding `image`; every file is written atomically.
+//! Every file is written atomically (temp file + rename).
 
 use std::path::Path;
 
-use dogm_core::grid::{DogMap, GridSpec, NUM_STATES};
-use image::{Rgb, RgbImage};
-use npyz::WriterBuilder;
+use dogm_core::error::FilterError;
+use dogm_core::grid::{DogMap, GridFrame, GridSpec, NUM_STATES};
+use dogm_core::render::{Orientation, RenderOptions, compose_panels, render_labels};
+use image::RgbImage;
 
 use crate::error::LabelError;
 
-/// Paper Fig. 2 colours, in channel order: unknown gray, free green, static blue, dynamic yellow.
-pub const STATE_COLORS: [[u8; 3]; NUM_STATES] = [
-    [128, 128, 128],
-    [40, 170, 60],
-    [40, 80, 230],
-    [250, 210, 20],
-];
-
-/// Width (px) of the bar between side-by-side panels.
-pub const SEPARATOR_PX: u32 = 4;
-
-/// Output failures (I/O and encoding), naming the file.
+/// Output failures: encoding and I/O (naming the file), or data that does not fit the grid.
 #[derive(Debug, thiserror::Error)]
 pub enum OutputError {
-    /// Writing or encoding failed.
-    #[error("writing {path}: {message}")]
-    Write {
-        /// The file.
-        path: std::path::PathBuf,
-        /// Cause.
-        message: String,
-    },
+    /// Writing or encoding failed (the message names the file).
+    #[error(transparent)]
+    Write(#[from] FilterError),
     /// The data does not fit the grid.
     #[error(transparent)]
     Label(#[from] LabelError),
 }
 
-fn werr(path: &Path) -> impl Fn(String) -> OutputError + '_ {
-    move |message| OutputError::Write {
-        path: path.to_path_buf(),
-        message,
-    }
-}
-
-fn check_len(spec: &GridSpec, n: usize) -> Result<(), LabelError> {
-    if n != spec.cells() {
+fn check_labels(spec: &GridSpec, labels: &[u8]) -> Result<(), LabelError> {
+    if labels.len() != spec.cells() {
         return Err(LabelError::LabelCount {
-            got: n,
+            got: labels.len(),
             expected: spec.cells(),
             side: spec.side(),
         });
     }
-    Ok(())
-}
-
-/// `.npy` bytes of a C-order array.
-pub fn npy_bytes<T>(shape: &[u64], data: &[T]) -> std::io::Result<Vec<u8>>
-where
-    T: npyz::AutoSerialize + Copy,
-{
-    let mut buf = Vec::new();
-    {
-        let mut w = npyz::WriteOptions::new()
-            .default_dtype()
-            .shape(shape)
-            .writer(&mut buf)
-            .begin_nd()?;
-        w.extend(data.iter().copied())?;
-        w.finish()?;
+    match labels.iter().position(|&l| usize::from(l) >= NUM_STATES) {
+        Some(cell) => Err(LabelError::BadLabel {
+            cell,
+            value: labels[cell],
+        }),
+        None => Ok(()),
     }
-    Ok(buf)
 }
 
 /// Writes hard labels as `uint8 (side, side)`.
 pub fn write_labels_npy(path: &Path, spec: &GridSpec, labels: &[u8]) -> Result<(), OutputError> {
-    check_len(spec, labels.len())?;
-    let side = spec.side() as u64;
-    let bytes = npy_bytes(&[side, side], labels).map_err(|e| werr(path)(e.to_string()))?;
-    dogm_core::io::write_atomic(path, &bytes).map_err(|e| werr(path)(e.to_string()))
+    check_labels(spec, labels)?;
+    let side = spec.side();
+    Ok(dogm_core::npy::write_hw_u8(path, [side, side], labels)?)
 }
 
 /// Writes a DOGMap's probability planes as `float32 (4, side, side)`.
 pub fn write_map_npy(path: &Path, map: &DogMap) -> Result<(), OutputError> {
-    check_len(&map.spec, map.planes.len() / NUM_STATES)?;
-    let side = map.spec.side() as u64;
-    let bytes = npy_bytes(&[NUM_STATES as u64, side, side], &map.planes)
-        .map_err(|e| werr(path)(e.to_string()))?;
-    dogm_core::io::write_atomic(path, &bytes).map_err(|e| werr(path)(e.to_string()))
+    Ok(dogm_core::npy::write_dogmap(path, map)?)
 }
 
-/// One panel: a pixel per cell in [`STATE_COLORS`] (labels must be `< 4`).
-pub fn labels_image(spec: &GridSpec, labels: &[u8]) -> Result<RgbImage, LabelError> {
-    check_len(spec, labels.len())?;
-    let side = spec.side();
-    let mut img = RgbImage::new(side as u32, side as u32);
-    for iy in 0..side {
-        for ix in 0..side {
-            let c = spec.index(ix, iy);
-            let l = labels[c];
-            let color = STATE_COLORS
-                .get(usize::from(l))
-                .ok_or(LabelError::BadLabel { cell: c, value: l })?;
-            img.put_pixel(ix as u32, (side - 1 - iy) as u32, Rgb(*color));
-        }
-    }
-    Ok(img)
-}
-
-/// Panels left to right with white bars between them (all panels of one grid).
-pub fn side_by_side(spec: &GridSpec, panels: &[&[u8]]) -> Result<RgbImage, LabelError> {
-    let side = spec.side() as u32;
-    let n = panels.len() as u32;
-    let width = n * side + n.saturating_sub(1) * SEPARATOR_PX;
-    let mut out = RgbImage::from_pixel(width.max(1), side.max(1), Rgb([255, 255, 255]));
-    for (i, labels) in panels.iter().enumerate() {
-        let img = labels_image(spec, labels)?;
-        let x0 = i as u32 * (side + SEPARATOR_PX);
-        for (x, y, p) in img.enumerate_pixels() {
-            out.put_pixel(x0 + x, y, *p);
-        }
-    }
-    Ok(out)
+/// Labelled panels of hard-label maps of one grid, left to right (labels must be `< 4`).
+pub fn side_by_side(
+    spec: &GridSpec,
+    frame: &GridFrame,
+    panels: &[(&str, &[u8])],
+) -> Result<RgbImage, LabelError> {
+    let orientation = Orientation::for_frame(frame);
+    let opts = RenderOptions {
+        scale: if spec.side() < 200 { 2 } else { 1 },
+        ..RenderOptions::default()
+    };
+    let images = panels
+        .iter()
+        .map(|(name, labels)| {
+            check_labels(spec, labels)?;
+            Ok((
+                *name,
+                render_labels(labels, spec.side(), orientation, &opts),
+            ))
+        })
+        .collect::<Result<Vec<_>, LabelError>>()?;
+    let refs: Vec<(&str, &RgbImage)> = images.iter().map(|(n, i)| (*n, i)).collect();
+    Ok(compose_panels(&refs))
 }
 
 /// Writes a PNG atomically.
 pub fn write_png(path: &Path, img: &RgbImage) -> Result<(), OutputError> {
-    let mut bytes = Vec::new();
-    img.write_to(
-        &mut std::io::Cursor::new(&mut bytes),
-        image::ImageFormat::Png,
-    )
-    .map_err(|e| werr(path)(e.to_string()))?;
-    dogm_core::io::write_atomic(path, &bytes).map_err(|e| werr(path)(e.to_string()))
+    Ok(dogm_core::render::save_png(path, img)?)
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use dogm_core::grid::{EgoPose2, GridFrame};
+    use dogm_core::grid::EgoPose2;
+    use dogm_core::render::PAPER_COLORS;
 
     #[test]
-    fn npy_header_and_payload() -> Result<(), Box<dyn std::error::Error>> {
+    fn npy_files_round_trip_and_bad_labels_are_rejected() -> Result<(), Box<dyn std::error::Error>>
+    {
         let spec = GridSpec::new(2.0, 1.0)?;
         let dir = tempfile::tempdir()?;
         let p = dir.path().join("l.npy");
         write_labels_npy(&p, &spec, &[0, 1, 2, 3])?;
-        let bytes = std::fs::read(&p)?;
-        assert_eq!(&bytes[..6], b"\x93NUMPY");
-        // npyz writes the shape as `(2, 2, )`, which numpy reads as (2, 2).
-        let header = String::from_utf8_lossy(&bytes[10..bytes.len() - 4]);
-        assert!(
-            header.contains("'shape': (2, 2, )") && header.contains("|u1"),
-            "{header}"
-        );
-        assert_eq!(&bytes[bytes.len() - 4..], &[0, 1, 2, 3]);
+        let (shape, back) = dogm_core::npy::read_hw_u8(&p)?;
+        assert_eq!((shape, back), ([2, 2], vec![0, 1, 2, 3]));
         let map = DogMap::filled(
             spec,
             GridFrame::Ego {
@@ -172,27 +115,38 @@ mod tests {
         );
         let q = dir.path().join("m.npy");
         write_map_npy(&q, &map)?;
-        let raw = std::fs::read(&q)?;
-        let arr = npyz::NpyFile::new(&raw[..])?;
-        assert_eq!(arr.shape(), &[4, 2, 2]);
-        let v: Vec<f32> = arr.into_vec()?;
-        assert_eq!(v, vec![0.25; 16]);
-        assert!(write_labels_npy(&p, &spec, &[0, 1]).is_err());
+        assert_eq!(
+            dogm_core::npy::read_dogmap_planes(&q, &spec)?,
+            vec![0.25; 16]
+        );
+        assert!(matches!(
+            write_labels_npy(&p, &spec, &[0, 1]),
+            Err(OutputError::Label(LabelError::LabelCount { got: 2, .. }))
+        ));
+        assert!(matches!(
+            write_labels_npy(&p, &spec, &[0, 1, 7, 0]),
+            Err(OutputError::Label(LabelError::BadLabel {
+                cell: 2,
+                value: 7
+            }))
+        ));
         Ok(())
     }
 
     #[test]
-    fn png_layout_puts_iy_up_and_panels_side_by_side() -> Result<(), Box<dyn std::error::Error>> {
+    fn panels_show_each_map_in_paper_colours() -> Result<(), Box<dyn std::error::Error>> {
         let spec = GridSpec::new(2.0, 1.0)?;
-        // cell (0,0) unknown, (1,0) free, (0,1) static, (1,1) dynamic.
-        let a = [0u8, 1, 2, 3];
-        let img = side_by_side(&spec, &[&a, &a])?;
-        assert_eq!(img.dimensions(), (2 * 2 + SEPARATOR_PX, 2));
-        assert_eq!(img.get_pixel(0, 1).0, STATE_COLORS[0]); // (0,0) at the bottom left
-        assert_eq!(img.get_pixel(1, 0).0, STATE_COLORS[3]); // (1,1) at the top right
-        assert_eq!(img.get_pixel(2, 0).0, [255, 255, 255]); // separator
-        assert_eq!(img.get_pixel(2 + SEPARATOR_PX, 0).0, STATE_COLORS[2]);
-        assert!(labels_image(&spec, &[0, 1, 9, 0]).is_err());
+        let frame = GridFrame::World {
+            origin_cell: [0, 0],
+        };
+        let a = [3u8; 4];
+        let b = [1u8; 4];
+        let img = side_by_side(&spec, &frame, &[("dogm", &a), ("gt", &b)])?;
+        let count = |c: [u8; 3]| img.pixels().filter(|p| p.0 == c).count();
+        // Two cells per side at scale 2: 16 pixels per panel.
+        assert_eq!(count(PAPER_COLORS[3]), 16);
+        assert_eq!(count(PAPER_COLORS[1]), 16);
+        assert!(side_by_side(&spec, &frame, &[("x", &[0, 1, 9, 0])]).is_err());
         Ok(())
     }
 }

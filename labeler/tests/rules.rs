@@ -32,14 +32,21 @@ const INPUT: [&str; 8] = [
     "FFFFFFUU", // iy = 7
 ];
 
-/// Every observed box cell dynamic; (3,2) and (4,5) stay unknown.
+/// Every observed box cell dynamic; (3,2) and (4,5) stay unknown; the dynamic cell (1,6)
+/// outside every box turns static (default `dynamic_outside_boxes = "static"`).
 const EXPECT_DYNAMIC: [&str; 8] = [
-    "UUFFFFFF", "UFFFSSFF", "FFDUFFFF", "FFDDDFFF", "FFFDDDFF", "FFFFUDFF", "FDFFFFFU", "FFFFFFUU",
+    "UUFFFFFF", "UFFFSSFF", "FFDUFFFF", "FFDDDFFF", "FFFDDDFF", "FFFFUDFF", "FSFFFFFU", "FFFFFFUU",
 ];
 
-/// Every observed box cell static (the dynamic ones too); unknown kept.
+/// Every observed box cell static (the dynamic ones too); unknown kept; (1,6) static.
 const EXPECT_STATIC: [&str; 8] = [
-    "UUFFFFFF", "UFFFSSFF", "FFSUFFFF", "FFSSSFFF", "FFFSSSFF", "FFFFUSFF", "FDFFFFFU", "FFFFFFUU",
+    "UUFFFFFF", "UFFFSSFF", "FFSUFFFF", "FFSSSFFF", "FFFSSSFF", "FFFFUSFF", "FSFFFFFU", "FFFFFFUU",
+];
+
+/// No box applies: every dynamic cell is outside every labelled box and turns static —
+/// (4,3), (5,4) and (1,6).
+const EXPECT_NO_BOX: [&str; 8] = [
+    "UUFFFFFF", "UFFFSSFF", "FFFUFFFF", "FFSFSFFF", "FFFSFSFF", "FFFFUSFF", "FSFFFFFU", "FFFFFFUU",
 ];
 
 fn spec() -> Result<GridSpec, Box<dyn std::error::Error>> {
@@ -102,8 +109,9 @@ fn rotated_box_over_all_states_gives_the_hand_derived_map() -> R {
         &[diagonal_box(3.0, "vehicle.car")],
     )?;
     assert_eq!(show(&out.labels), rows(&EXPECT_DYNAMIC));
-    // 6 of the 8 observed box cells change (the two dynamic ones already were); 2 unknown kept.
-    assert_eq!(out.stats.cells_changed, 6);
+    // 6 of the 8 observed box cells change (the two dynamic ones already were), plus (1,6)
+    // outside; 2 unknown kept.
+    assert_eq!(out.stats.cells_changed, 7);
     assert_eq!(out.stats.cells_unknown_in_boxes, 2);
     assert_eq!((out.stats.boxes_applied, out.stats.boxes_dynamic), (1, 1));
     Ok(())
@@ -161,7 +169,7 @@ fn category_filter() -> R {
             LabelerConfig::default(),
             &[diagonal_box(3.0, "movable_object.barrier")]
         )?,
-        rows(&INPUT)
+        rows(&EXPECT_NO_BOX)
     );
     // Cyclists and pedestrians are labelled by default.
     for cat in ["vehicle.bicycle", "human.pedestrian.adult"] {
@@ -177,7 +185,7 @@ fn category_filter() -> R {
     };
     assert_eq!(
         run(peds, &[diagonal_box(3.0, "vehicle.car")])?,
-        rows(&INPUT)
+        rows(&EXPECT_NO_BOX)
     );
     Ok(())
 }
@@ -201,7 +209,10 @@ fn nan_velocity_policy() -> R {
         run(with(NanVelocity::Dynamic), &nan_box)?,
         rows(&EXPECT_DYNAMIC)
     );
-    assert_eq!(run(with(NanVelocity::Ignore), &nan_box)?, rows(&INPUT));
+    assert_eq!(
+        run(with(NanVelocity::Ignore), &nan_box)?,
+        rows(&EXPECT_NO_BOX)
+    );
     let out = Labeler::new(with(NanVelocity::Ignore))?.label_states(
         &spec()?,
         &ego_frame(),
@@ -214,13 +225,17 @@ fn nan_velocity_policy() -> R {
 
 #[test]
 fn dynamic_outside_boxes_option() -> R {
-    let cfg = LabelerConfig {
-        dynamic_outside_boxes: OutsideDynamic::Static,
+    let keep = LabelerConfig {
+        dynamic_outside_boxes: OutsideDynamic::Keep,
         ..LabelerConfig::default()
     };
     let mut expect = rows(&EXPECT_DYNAMIC);
-    expect[6] = "FSFFFFFU".to_owned(); // (1,6) had no box
-    assert_eq!(run(cfg, &[diagonal_box(3.0, "vehicle.car")])?, expect);
+    expect[6] = "FDFFFFFU".to_owned(); // (1,6) had no box and keeps its state
+    assert_eq!(
+        run(keep.clone(), &[diagonal_box(3.0, "vehicle.car")])?,
+        expect
+    );
+    assert_eq!(run(keep, &[])?, rows(&INPUT));
     Ok(())
 }
 

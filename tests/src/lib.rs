@@ -1,1 +1,53 @@
-//! Shared helpers for the end-to-end tests in `tests/tests/`.
+//! Shared helpers for the end-to-end tests in `tests/tests/`: a tiny synthetic dataset in the
+//! nuScenes format and `configs/ci.toml` pointed at it.
+
+use std::path::Path;
+
+use dogm_core::synth::SynthConfig;
+
+/// Failure of a test helper (dataset generation or config editing).
+pub type HelperError = Box<dyn std::error::Error + Send + Sync>;
+
+/// Five 3-s scenes under `root` (seed 3): `synth-0004` is the val split, the others train.
+pub fn tiny_dataset(root: &Path) -> Result<SynthConfig, HelperError> {
+    let cfg = SynthConfig {
+        name: "e2e".to_owned(),
+        scenes: 5,
+        seed: 3,
+        scene_duration_s: 3.0,
+        warmup_s: 2.0,
+        ..SynthConfig::default()
+    };
+    dogm_core::synth::generate(root, &cfg, false)?;
+    Ok(cfg)
+}
+
+/// `configs/ci.toml` with `[dataset]` pointed at `root`/`version`, `[train].out_dir` at
+/// `out_dir`, and every `(section, key, value)` of `overrides` set (sections are created if
+/// missing), as TOML text.
+pub fn ci_config_text(
+    root: &Path,
+    version: &str,
+    out_dir: &Path,
+    overrides: &[(&str, &str, toml::Value)],
+) -> Result<String, HelperError> {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/ci.toml");
+    let mut table: toml::Table = std::fs::read_to_string(&path)?.parse()?;
+    let mut set = |section: &str, key: &str, v: toml::Value| -> Result<(), HelperError> {
+        let entry = table
+            .entry(section.to_owned())
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        let t = entry
+            .as_table_mut()
+            .ok_or_else(|| format!("ci.toml: [{section}] is not a table"))?;
+        t.insert(key.to_owned(), v);
+        Ok(())
+    };
+    set("dataset", "dataroot", root.display().to_string().into())?;
+    set("dataset", "version", version.to_owned().into())?;
+    set("train", "out_dir", out_dir.display().to_string().into())?;
+    for (section, key, v) in overrides {
+        set(section, key, v.clone())?;
+    }
+    Ok(toml::to_string(&table)?)
+}

@@ -6,67 +6,29 @@ use std::path::{Path, PathBuf};
 
 use dogm_core::config::ConfigFile;
 use dogm_core::dataset::NuScenes;
-use dogm_core::synth::SynthConfig;
 use evaluator::runner::{RunSettings, evaluate_dataset};
 use evaluator::{EvalSetup, Method};
 use trainer::TrainError;
 use trainer::run::{RunOptions, RunSetup, run};
 
-/// Five 3-s scenes: `synth-0004` is the val split, the others train.
-fn tiny_dataset(root: &Path) -> SynthConfig {
-    let cfg = SynthConfig {
-        name: "e2e".to_owned(),
-        scenes: 5,
-        seed: 3,
-        scene_duration_s: 3.0,
-        warmup_s: 2.0,
-        ..SynthConfig::default()
-    };
-    dogm_core::synth::generate(root, &cfg, false).expect("tiny synthetic dataset");
-    cfg
-}
-
 /// `configs/ci.toml` pointed at the tiny dataset, with three stages (1, 2, 3 s).
 fn config_text(root: &Path, version: &str, out_dir: &Path) -> String {
-    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("../configs/ci.toml");
-    let mut table: toml::Table = std::fs::read_to_string(&path)
-        .expect("ci.toml")
-        .parse()
-        .expect("ci.toml parses");
-    let set = |t: &mut toml::Table, section: &str, key: &str, v: toml::Value| {
-        t.get_mut(section)
-            .and_then(|s| s.as_table_mut())
-            .unwrap_or_else(|| panic!("ci.toml has [{section}]"))
-            .insert(key.to_owned(), v);
-    };
-    set(
-        &mut table,
-        "dataset",
-        "dataroot",
-        toml::Value::String(root.display().to_string()),
-    );
-    set(
-        &mut table,
-        "dataset",
-        "version",
-        toml::Value::String(version.to_owned()),
-    );
-    set(
-        &mut table,
-        "train",
-        "out_dir",
-        toml::Value::String(out_dir.display().to_string()),
-    );
-    set(
-        &mut table,
-        "train",
-        "stages_s",
-        toml::Value::Array(vec![1.0.into(), 2.0.into(), 3.0.into()]),
-    );
-    set(&mut table, "train", "max_samples_per_stage", 4.into());
-    set(&mut table, "train", "batch_size", 2.into());
-    set(&mut table, "train", "epochs_per_stage", 1.into());
-    toml::to_string(&table).expect("serialises")
+    e2e_tests::ci_config_text(
+        root,
+        version,
+        out_dir,
+        &[
+            (
+                "train",
+                "stages_s",
+                toml::Value::Array(vec![1.0.into(), 2.0.into(), 3.0.into()]),
+            ),
+            ("train", "max_samples_per_stage", 4.into()),
+            ("train", "batch_size", 2.into()),
+            ("train", "epochs_per_stage", 1.into()),
+        ],
+    )
+    .expect("ci.toml with overrides")
 }
 
 fn setup(text: &str, name: &str) -> RunSetup {
@@ -86,7 +48,7 @@ fn train_evaluate_and_resume() {
         std::env::var("E2E_KEEP").map_or_else(|_| tmp.path().to_path_buf(), PathBuf::from);
     let tmp_path = tmp_path.as_path();
     let root = tmp_path.join("data");
-    let synth = tiny_dataset(&root);
+    let synth = e2e_tests::tiny_dataset(&root).expect("tiny synthetic dataset");
     let version = synth.version();
 
     // Uninterrupted run.

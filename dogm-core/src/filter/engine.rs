@@ -376,6 +376,7 @@ impl Dogm {
         self.map.timestamp_us = input.timestamp_us;
         match corrector {
             Some(c) => {
+                c.begin_cycle(input);
                 self.correct(c)?;
                 fused_ran = true;
             }
