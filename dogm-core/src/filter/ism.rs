@@ -20,7 +20,11 @@
 //! The free range `r_free` is tabulated over `u = tan θ` (uniform bins, finer than the configured
 //! angular bin everywhere), which avoids an `atan2` per cell in the free-space pass; a row's
 //! candidate cells come from intersecting the row with each sector (two half-planes and a disk),
-//! so the pass costs about the FOV's area, not the grid's. This is hand-written because it is the
+//! so the pass costs about the FOV's area, not the grid's. Work is split in two parallel phases:
+//! A stamps each radar's footprints into its own scratch grid (one task per radar); B then
+//! writes every grid row once: fresh "no evidence" values, the radars' footprints merged in
+//! radar order, then free space. So no separate clearing pass over the grid is needed and the
+//! per-cell products are the same for any thread count. This is hand-written because it is the
 //! algorithm itself; no crate does it.
 
 use rayon::prelude::*;
@@ -79,8 +83,6 @@ pub struct MeasurementGrid {
     assoc_det: Vec<u32>,
     d_meas_m: Vec<f32>,
     detections: Vec<DetectionGeometry>,
-    /// Cells whose occupancy/association entries are set (for the sparse reset).
-    occ_cells: Vec<u32>,
     /// Cells whose `d_meas` is finite (for the sparse reset).
     dmeas_cells: Vec<u32>,
 }
@@ -99,7 +101,6 @@ impl MeasurementGrid {
             assoc_det: vec![NO_DETECTION; n],
             d_meas_m: vec![f32::INFINITY; n],
             detections: Vec::new(),
-            occ_cells: Vec::with_capacity(n),
             dmeas_cells: Vec::with_capacity(n),
         }
     }
@@ -176,21 +177,11 @@ impl MeasurementGrid {
         &self.detections
     }
 
+    /// Prepares a new cycle. Only `d_meas` is reset here (sparsely); the per-cell planes
+    /// (likelihood, evidence, occupancy mask, association) are rewritten row by row by the
+    /// ISM's phase B, so they need no separate clearing pass.
     fn reset(&mut self, origin_cell: [i64; 2]) {
         self.origin_cell = origin_cell;
-        let chunk = super::par::CELL_CHUNK;
-        self.lik.par_chunks_mut(chunk).for_each(|s| s.fill(1.0));
-        self.evidence
-            .par_chunks_mut(chunk)
-            .for_each(|s| s.fill(false));
-        // Sparse entries: only the cells set last cycle.
-        for &c in &self.occ_cells {
-            let c = c as usize;
-            self.occ_mask[c] = 0;
-            self.p_assoc[c] = 0.0;
-            self.assoc_det[c] = NO_DETECTION;
-        }
-        self.occ_cells.clear();
         for &c in &self.dmeas_cells {
             self.d_meas_m[c as usize] = f32::INFINITY;
         }
@@ -250,20 +241,37 @@ pub fn validate_input(input: &CycleInput) -> Result<(), FilterError> {
 }
 
 /// One radar's occupancy footprints before they are merged into the measurement grid: the
-/// smallest `d²` per cell (+∞ = untouched), its detection, and the touched cells in order.
+/// smallest `d²` per cell (+∞ = untouched), its detection, and per grid row the column span
+/// `span_lo..=span_hi` that may hold touched cells (empty when `lo > hi`; conservative: cells
+/// inside a span may still be +∞).
 #[derive(Debug, Clone)]
 struct RadarScratch {
     d2: Vec<f32>,
     det: Vec<u32>,
-    touched: Vec<u32>,
+    span_lo: Vec<u32>,
+    span_hi: Vec<u32>,
 }
 
 impl RadarScratch {
-    fn new(n: usize) -> Self {
+    fn new(n: usize, side: usize) -> Self {
         RadarScratch {
             d2: vec![f32::INFINITY; n],
             det: vec![NO_DETECTION; n],
-            touched: Vec::with_capacity(n),
+            span_lo: vec![u32::MAX; side],
+            span_hi: vec![0; side],
+        }
+    }
+
+    /// Sets last cycle's footprints back to +∞ and empties every row span.
+    fn clear(&mut self) {
+        let side = self.span_lo.len();
+        for iy in 0..side {
+            let (lo, hi) = (self.span_lo[iy] as usize, self.span_hi[iy] as usize);
+            if lo <= hi {
+                self.d2[iy * side + lo..=iy * side + hi].fill(f32::INFINITY);
+            }
+            self.span_lo[iy] = u32::MAX;
+            self.span_hi[iy] = 0;
         }
     }
 }
@@ -281,6 +289,14 @@ struct StampConsts {
     d2_max: f32,
     gate: bool,
     bore: [f32; 2],
+}
+
+/// One grid row of the measurement grid's per-cell outputs besides the likelihood.
+struct OccRow<'a> {
+    ev: &'a mut [bool],
+    mask: &'a mut [u32],
+    p_assoc: &'a mut [f32],
+    assoc_det: &'a mut [u32],
 }
 
 /// The ISM: configuration, the FOV table, and scratch buffers (allocated once).
@@ -326,7 +342,7 @@ impl Ism {
             n_bins,
             fov_bins,
             free_bins: Vec::with_capacity(n_bins * 5),
-            scratch: (0..5).map(|_| RadarScratch::new(n)).collect(),
+            scratch: (0..5).map(|_| RadarScratch::new(n, spec.side())).collect(),
             p,
         }
     }
@@ -416,7 +432,8 @@ impl Ism {
         // free-range bins), then merged sequentially in radar order (deterministic products).
         let n_cells = self.spec.cells();
         while self.scratch.len() < n_radars {
-            self.scratch.push(RadarScratch::new(n_cells));
+            self.scratch
+                .push(RadarScratch::new(n_cells, self.spec.side()));
         }
         let mut scratch = std::mem::take(&mut self.scratch);
         let mut free_bins = std::mem::take(&mut self.free_bins);
@@ -431,7 +448,7 @@ impl Ism {
                 .for_each(|(r, (sc, bins))| {
                     let view = &input.radars[r];
                     let (sb, cb) = (view.yaw_world_rad as f32).sin_cos();
-                    sc.touched.clear();
+                    sc.clear();
                     for (j, g) in dets.iter().enumerate() {
                         if g.view as usize != r || !g.usable {
                             continue;
@@ -441,68 +458,37 @@ impl Ism {
                     }
                 });
         }
-        let p_occ_max = self.p.p_occ_max;
-        let eps = self.p.epsilon_l;
-        for (r, sc) in scratch[..n_radars].iter_mut().enumerate() {
-            for &c in &sc.touched {
-                let c = c as usize;
-                let d2 = sc.d2[c];
-                let j = sc.det[c];
-                sc.d2[c] = f32::INFINITY;
-                let m = p_occ_max * (-0.5 * d2).exp();
-                if m.is_nan() || m <= 0.0 {
-                    continue;
-                }
-                let g = &out.detections[j as usize];
-                let q = self.q_dyn(g);
-                let u0 = 0.25 * (1.0 - m);
-                let l = [
-                    u0.max(eps),
-                    u0.max(eps),
-                    (u0 + m * (1.0 - q)).max(eps),
-                    (u0 + m * q).max(eps),
-                ];
-                for (k, lk) in l.iter().enumerate() {
-                    out.lik[k * n_cells + c] *= lk;
-                }
-                out.evidence[c] = true;
-                if out.occ_mask[c] == 0 {
-                    out.occ_cells.push(c as u32);
-                }
-                out.occ_mask[c] |= 1u32 << r;
-                if g.doppler_valid {
-                    let pa = m / p_occ_max;
-                    if pa > out.p_assoc[c] || (pa == out.p_assoc[c] && j < out.assoc_det[c]) {
-                        out.p_assoc[c] = pa;
-                        out.assoc_det[c] = j;
-                    }
-                }
-            }
-        }
-        self.scratch = scratch;
         self.free_bins = free_bins;
         self.stamp_d_meas(fusion, out);
 
-        // Phase B: free space, parallel over row blocks (each cell is independent).
+        // Phase B, parallel over row blocks (each cell is independent). Per row: start from
+        // "no evidence", merge the radars' occupancy footprints in radar order (the same
+        // per-cell products as a whole-grid merge), then the free space of every radar.
         let side = self.spec.side();
         let n = self.spec.cells();
         let rows_per_chunk = (super::par::CELL_CHUNK / side).max(1);
         let block = rows_per_chunk * side;
         let this = &*self;
-        let occ_mask = &out.occ_mask;
+        let scratch_r = &scratch[..n_radars];
+        let dets = &out.detections;
         let (l0, rest) = out.lik.split_at_mut(n);
         let (l1, rest) = rest.split_at_mut(n);
         let (l2, l3) = rest.split_at_mut(n);
         (
-            l0.par_chunks_mut(block),
-            l1.par_chunks_mut(block),
-            l2.par_chunks_mut(block),
-            l3.par_chunks_mut(block),
+            (
+                l0.par_chunks_mut(block),
+                l1.par_chunks_mut(block),
+                l2.par_chunks_mut(block),
+                l3.par_chunks_mut(block),
+            ),
             out.evidence.par_chunks_mut(block),
+            out.occ_mask.par_chunks_mut(block),
+            out.p_assoc.par_chunks_mut(block),
+            out.assoc_det.par_chunks_mut(block),
         )
             .into_par_iter()
             .enumerate()
-            .for_each(|(k, (a, b, c, d, ev))| {
+            .for_each(|(k, ((a, b, c, d), ev, om, pa, ad))| {
                 let iy0 = k * rows_per_chunk;
                 let rows = a.len() / side;
                 for row in 0..rows {
@@ -514,15 +500,94 @@ impl Ism {
                         &mut c[span.clone()],
                         &mut d[span.clone()],
                     ];
-                    let erow = &mut ev[span];
-                    let mrow = &occ_mask[iy * side..(iy + 1) * side];
+                    let mut rows_out = OccRow {
+                        ev: &mut ev[span.clone()],
+                        mask: &mut om[span.clone()],
+                        p_assoc: &mut pa[span.clone()],
+                        assoc_det: &mut ad[span],
+                    };
+                    for l in lrow.iter_mut() {
+                        l.fill(1.0);
+                    }
+                    rows_out.ev.fill(false);
+                    rows_out.mask.fill(0);
+                    rows_out.p_assoc.fill(0.0);
+                    rows_out.assoc_det.fill(NO_DETECTION);
+                    for (r, sc) in scratch_r.iter().enumerate() {
+                        this.merge_row(r, sc, iy, dets, &mut lrow, &mut rows_out);
+                    }
                     for (r, view) in input.radars.iter().enumerate() {
                         let s = local(view.sensor_world_m);
-                        this.free_row(r, s, view.yaw_world_rad as f32, iy, &mut lrow, erow, mrow);
+                        this.free_row(
+                            r,
+                            s,
+                            view.yaw_world_rad as f32,
+                            iy,
+                            &mut lrow,
+                            rows_out.ev,
+                            rows_out.mask,
+                        );
                     }
                 }
             });
+        self.scratch = scratch;
         Ok(())
+    }
+
+    /// Merges radar `r`'s occupancy footprints of grid row `iy` into the row's likelihood
+    /// products, evidence, occupancy mask and association (best `p_assoc`, lowest detection
+    /// index on ties).
+    fn merge_row(
+        &self,
+        r: usize,
+        sc: &RadarScratch,
+        iy: usize,
+        dets: &[DetectionGeometry],
+        lik: &mut [&mut [f32]; NUM_STATES],
+        out: &mut OccRow<'_>,
+    ) {
+        let (lo, hi) = (sc.span_lo[iy] as usize, sc.span_hi[iy] as usize);
+        if lo > hi {
+            return;
+        }
+        let side = self.spec.side();
+        let p_occ_max = self.p.p_occ_max;
+        let eps = self.p.epsilon_l;
+        let bit = 1u32 << r;
+        let d2_row = &sc.d2[iy * side..(iy + 1) * side];
+        let det_row = &sc.det[iy * side..(iy + 1) * side];
+        for ix in lo..=hi {
+            let d2 = d2_row[ix];
+            if d2 == f32::INFINITY {
+                continue;
+            }
+            let j = det_row[ix];
+            let m = p_occ_max * (-0.5 * d2).exp();
+            if m.is_nan() || m <= 0.0 {
+                continue;
+            }
+            let g = &dets[j as usize];
+            let q = self.q_dyn(g);
+            let u0 = 0.25 * (1.0 - m);
+            let l = [
+                u0.max(eps),
+                u0.max(eps),
+                (u0 + m * (1.0 - q)).max(eps),
+                (u0 + m * q).max(eps),
+            ];
+            for (lk, v) in lik.iter_mut().zip(l) {
+                lk[ix] *= v;
+            }
+            out.ev[ix] = true;
+            out.mask[ix] |= bit;
+            if g.doppler_valid {
+                let pa = m / p_occ_max;
+                if pa > out.p_assoc[ix] || (pa == out.p_assoc[ix] && j < out.assoc_det[ix]) {
+                    out.p_assoc[ix] = pa;
+                    out.assoc_det[ix] = j;
+                }
+            }
+        }
     }
 
     #[inline]
@@ -643,6 +708,8 @@ impl Ism {
                     continue;
                 }
                 next = c1 + 1;
+                sc.span_lo[iy] = sc.span_lo[iy].min(c0 as u32);
+                sc.span_hi[iy] = sc.span_hi[iy].max(c1 as u32);
                 for ix in c0 as usize..=c1 as usize {
                     self.stamp_cell(sc, j, g, ix, iy, qy, &k);
                 }
@@ -712,11 +779,7 @@ impl Ism {
                 // once per cell in `compute`); +∞ marks an untouched cell.
                 let c = ix + side * iy;
                 let cur = sc.d2[c];
-                if cur == f32::INFINITY {
-                    sc.touched.push(c as u32);
-                    sc.d2[c] = d2;
-                    sc.det[c] = j;
-                } else if d2 < cur || (d2 == cur && j < sc.det[c]) {
+                if cur == f32::INFINITY || d2 < cur || (d2 == cur && j < sc.det[c]) {
                     sc.d2[c] = d2;
                     sc.det[c] = j;
                 }
