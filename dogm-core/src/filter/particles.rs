@@ -36,6 +36,15 @@ use crate::grid::GridSpec;
 /// `cell` value of a particle outside the grid.
 pub const NO_CELL: u32 = u32::MAX;
 
+/// `v.floor() as i64` without the `floorf` library call (the baseline x86-64 target has no
+/// rounding instruction): truncate, then step down for negative non-integers. Same value for
+/// every input, NaN (0) and saturation included.
+#[inline(always)]
+fn floor_i64(v: f32) -> i64 {
+    let t = v as i64;
+    if (t as f32) > v { t.saturating_sub(1) } else { t }
+}
+
 /// Particles, structure of arrays (all vectors have the same length).
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct Particles {
@@ -108,6 +117,26 @@ impl Particles {
         self.cell.resize(n, NO_CELL);
         self.age.resize(n, 0);
         self.associated.resize(n, false);
+    }
+}
+
+/// Calls `f(i, a, b)` for every cell `c0 + i` (`i < len`) that holds particles, with its range
+/// `a..b` in the cell-sorted pool; cells are visited in increasing order. Walks the particles
+/// of the chunk instead of testing every cell, so empty cells cost nothing.
+#[inline(always)]
+fn for_each_cell_run(
+    start: &[u32],
+    cells: &[u32],
+    c0: usize,
+    len: usize,
+    mut f: impl FnMut(usize, usize, usize),
+) {
+    let (mut q, end) = (start[c0] as usize, start[c0 + len] as usize);
+    while q < end {
+        let c = cells[q] as usize;
+        let b = start[c + 1] as usize;
+        f(c - c0, q, b);
+        q = b;
     }
 }
 
@@ -279,8 +308,8 @@ impl ParticleFilter {
                     }
                     w[i] *= p_s;
                     age[i] = age[i].saturating_add(1);
-                    let gx = (x[i] / res).floor() as i64 - place.cell_offset[0];
-                    let gy = (y[i] / res).floor() as i64 - place.cell_offset[1];
+                    let gx = floor_i64(x[i] / res) - place.cell_offset[0];
+                    let gy = floor_i64(y[i] / res) - place.cell_offset[1];
                     cell[i] = if gx >= 0 && gy >= 0 && gx < side && gy < side {
                         (gx + side * gy) as u32
                     } else {
@@ -344,23 +373,18 @@ impl ParticleFilter {
                     assoc[k] = src.associated[i];
                 }
             });
-        // Predicted mass per cell.
+        // Predicted mass per cell (cells without particles: 0).
         let start = &self.start;
         let w = &self.pool.weight;
+        let cells = &self.pool.cell;
         self.m_pred
             .par_chunks_mut(CELL_CHUNK)
             .enumerate()
             .for_each(|(k, m)| {
-                let c0 = k * CELL_CHUNK;
-                for (i, v) in m.iter_mut().enumerate() {
-                    let c = c0 + i;
-                    let (a, b) = (start[c] as usize, start[c + 1] as usize);
-                    *v = if a == b {
-                        0.0
-                    } else {
-                        w[a..b].iter().map(|x| f64::from(*x)).sum::<f64>() as f32
-                    };
-                }
+                m.fill(0.0);
+                for_each_cell_run(start, cells, k * CELL_CHUNK, m.len(), |i, a, b| {
+                    m[i] = w[a..b].iter().map(|x| f64::from(*x)).sum::<f64>() as f32;
+                });
             });
     }
 
@@ -477,6 +501,7 @@ impl ParticleFilter {
 
         // (c) per-cell normalisers.
         let start = &self.start;
+        let cells = &self.pool.cell[..np];
         let w_hat = &self.w_hat;
         let rho_p = &self.rho_p;
         (
@@ -487,14 +512,10 @@ impl ParticleFilter {
             .enumerate()
             .for_each(|(k, (ma, mu))| {
                 let c0 = k * CELL_CHUNK;
-                for i in 0..ma.len() {
+                ma.fill(0.0);
+                mu.fill(0.0);
+                for_each_cell_run(start, cells, c0, ma.len(), |i, a, b| {
                     let c = c0 + i;
-                    let (a, b) = (start[c] as usize, start[c + 1] as usize);
-                    if a == b {
-                        ma[i] = 0.0;
-                        mu[i] = 0.0;
-                        continue;
-                    }
                     let s_hat: f64 = w_hat[a..b].iter().map(|v| f64::from(*v)).sum();
                     let mp = f64::from(m_pred[c].min(1.0));
                     let rp = f64::from(rho_p[c]);
@@ -504,7 +525,7 @@ impl ParticleFilter {
                         0.0
                     };
                     mu[i] = if mp > 0.0 { (rp / mp) as f32 } else { 0.0 };
-                }
+                });
             });
 
         // (d) persistent weights.
@@ -543,9 +564,10 @@ impl ParticleFilter {
                 .enumerate()
                 .for_each(|(k, (mx, my, xx, yy, xy))| {
                     let c0 = k * CELL_CHUNK;
-                    for i in 0..mx.len() {
-                        let c = c0 + i;
-                        let (a, b) = (start[c] as usize, start[c + 1] as usize);
+                    for o in [&mut *mx, &mut *my, &mut *xx, &mut *yy, &mut *xy] {
+                        o.fill(0.0);
+                    }
+                    for_each_cell_run(start, &pool.cell[..np], c0, mx.len(), |i, a, b| {
                         let mut s = [0.0f64; 6];
                         for q in a..b {
                             let w = f64::from(pool.weight[q]);
@@ -564,14 +586,8 @@ impl ParticleFilter {
                             xx[i] = (s[3] / s[0] - u * u).max(0.0) as f32;
                             yy[i] = (s[4] / s[0] - v * v).max(0.0) as f32;
                             xy[i] = (s[5] / s[0] - u * v) as f32;
-                        } else {
-                            mx[i] = 0.0;
-                            my[i] = 0.0;
-                            xx[i] = 0.0;
-                            yy[i] = 0.0;
-                            xy[i] = 0.0;
                         }
-                    }
+                    });
                 });
         }
 
@@ -589,10 +605,12 @@ impl ParticleFilter {
             let scale = vb as f64 / newborn_mass;
             let mut cum = 0.0f64;
             let mut prev = 0u32;
+            // `birth_first`/`birth_count` are only read for cells that get births (ρ_b > 0), so
+            // only those are written.
             for c in 0..n {
                 let rb = self.rho_b[c];
-                self.birth_first[c] = prev;
                 if rb > 0.0 {
+                    self.birth_first[c] = prev;
                     cum += f64::from(rb) * scale;
                     let next = (cum.floor() as u32).min(vb as u32);
                     let count = next - prev;
@@ -601,8 +619,6 @@ impl ParticleFilter {
                         self.birth_cell.push(c as u32);
                     }
                     prev = next;
-                } else {
-                    self.birth_count[c] = 0;
                 }
             }
         }
