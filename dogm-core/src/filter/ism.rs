@@ -30,7 +30,7 @@
 use rayon::prelude::*;
 
 use crate::error::FilterError;
-use crate::filter::config::{DistanceMetric, FusionParams, IsmParams, MAX_FOV_SECTORS};
+use crate::filter::config::{DistanceMetric, FusionParams, IsmParams};
 use crate::grid::{GridSpec, NUM_STATES};
 use crate::input::CycleInput;
 
@@ -299,6 +299,9 @@ struct OccRow<'a> {
     assoc_det: &'a mut [u32],
 }
 
+/// Angular groups of u-bins whose largest free range bounds the free-space pass per row.
+const FREE_GROUPS: usize = 32;
+
 /// The ISM: configuration, the FOV table, and scratch buffers (allocated once).
 #[derive(Debug, Clone)]
 pub struct Ism {
@@ -312,6 +315,12 @@ pub struct Ism {
     fov_bins: Vec<f32>,
     /// Free range per radar and u-bin (`radar·n_bins + b`).
     free_bins: Vec<f32>,
+    /// Bin ranges of the free-space groups (`[b0, b1)`, [`FREE_GROUPS`] or fewer).
+    groups: Vec<(usize, usize)>,
+    /// Per group, its u range widened by one bin on each side.
+    group_u: Vec<(f32, f32)>,
+    /// Per radar and group (`radar·groups + g`): the largest free range of the group's bins.
+    group_range: Vec<f32>,
     /// Per-radar occupancy scratch (grown to the largest radar count seen, then reused).
     scratch: Vec<RadarScratch>,
 }
@@ -335,8 +344,24 @@ impl Ism {
             })
             .collect();
         let n = spec.cells();
+        let n_groups = FREE_GROUPS.min(n_bins);
+        let groups: Vec<(usize, usize)> = (0..n_groups)
+            .map(|g| (g * n_bins / n_groups, (g + 1) * n_bins / n_groups))
+            .collect();
+        let group_u = groups
+            .iter()
+            .map(|&(b0, b1)| {
+                (
+                    -u_max + (b0 as f32 - 1.0) * du,
+                    -u_max + (b1 as f32 + 1.0) * du,
+                )
+            })
+            .collect();
         Ism {
             spec,
+            groups,
+            group_u,
+            group_range: Vec::with_capacity(n_groups * 5),
             u_max,
             inv_du: 1.0 / du,
             n_bins,
@@ -459,6 +484,15 @@ impl Ism {
                 });
         }
         self.free_bins = free_bins;
+        // Largest free range per radar and bin group (bounds phase B's candidate cells).
+        self.group_range.clear();
+        for r in 0..n_radars {
+            let bins = &self.free_bins[r * self.n_bins..(r + 1) * self.n_bins];
+            for &(b0, b1) in &self.groups {
+                let m = bins[b0..b1].iter().fold(0.0f32, |a, b| a.max(*b));
+                self.group_range.push(m);
+            }
+        }
         self.stamp_d_meas(fusion, out);
 
         // Phase B, parallel over row blocks (each cell is independent). Per row: start from
@@ -852,24 +886,29 @@ impl Ism {
         let side = self.spec.side();
         let (sb, cb) = yaw.sin_cos();
         let dy = (iy as f32 + 0.5) * res - s[1];
-        // Candidate column intervals, one per sector.
-        let mut iv = [(0i64, -1i64); MAX_FOV_SECTORS];
+        // Candidate column intervals, one per bin group: the group's wedge (its u range, widened
+        // by a bin) intersected with the disk of its largest free range (widened by a cell).
+        // Every cell that can pass the exact tests below lies inside one of them.
+        let n_groups = self.groups.len();
+        let ranges = &self.group_range[r * n_groups..(r + 1) * n_groups];
+        let mut iv = [(0i64, -1i64); FREE_GROUPS];
         let mut n_iv = 0;
-        for &(half, range) in &self.p.fov {
-            let t = half.tan();
-            let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
+        for (&range, &(u_a, u_b)) in ranges.iter().zip(&self.group_u) {
+            if range <= 0.0 {
+                continue;
+            }
+            let range = range + res;
             let disk = range * range - dy * dy;
             if disk < 0.0 {
                 continue;
             }
             let rr = disk.sqrt();
-            lo = lo.max(-rr);
-            hi = hi.min(rr);
-            // a·dx + b ≤ 0 for both boundary half-planes.
+            let (mut lo, mut hi) = (-rr, rr);
+            // a·dx + b ≤ 0 for both boundary half-planes (ys ≤ u_b·xs and ys ≥ u_a·xs).
             let mut empty = false;
             for (a, b) in [
-                (-sb - t * cb, dy * (cb - t * sb)),
-                (sb - t * cb, -dy * (cb + t * sb)),
+                (-sb - u_b * cb, dy * (cb - u_b * sb)),
+                (sb + u_a * cb, dy * (u_a * sb - cb)),
             ] {
                 if a > 0.0 {
                     hi = hi.min(-b / a);
