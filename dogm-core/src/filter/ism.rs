@@ -19,8 +19,9 @@
 //! without loss of precision far from the world origin. Azimuths are relative to the boresight.
 //! The free range `r_free` is tabulated over `u = tan θ` (uniform bins, finer than the configured
 //! angular bin everywhere), which avoids an `atan2` per cell in the free-space pass; a row's
-//! candidate cells come from intersecting the row with each sector (two half-planes and a disk),
-//! so the pass costs about the FOV's area, not the grid's. Work is split in two parallel phases:
+//! candidate cells come from intersecting the row with the wedge of each group of bins (two
+//! half-planes) and the disk of that group's largest free range, so the pass costs about the
+//! free area, not the FOV's or the grid's. Work is split in two parallel phases:
 //! A stamps each radar's footprints into its own scratch grid (one task per radar); B then
 //! writes every grid row once: fresh "no evidence" values, the radars' footprints merged in
 //! radar order, then free space. So no separate clearing pass over the grid is needed and the
@@ -298,6 +299,9 @@ struct OccRow<'a> {
     p_assoc: &'a mut [f32],
     assoc_det: &'a mut [u32],
 }
+
+/// Columns per block of the footprint kernel ([`Ism::stamp_span`]).
+const STAMP_BLOCK: usize = 128;
 
 /// Angular groups of u-bins whose largest free range bounds the free-space pass per row.
 const FREE_GROUPS: usize = 32;
@@ -744,10 +748,96 @@ impl Ism {
                 next = c1 + 1;
                 sc.span_lo[iy] = sc.span_lo[iy].min(c0 as u32);
                 sc.span_hi[iy] = sc.span_hi[iy].max(c1 as u32);
-                for ix in c0 as usize..=c1 as usize {
-                    self.stamp_cell(sc, j, g, ix, iy, qy, &k);
+                self.stamp_span(sc, j, g, c0 as usize, c1 as usize, iy, qy, &k);
+            }
+        }
+    }
+
+    /// Columns `c0..=c1` of row `iy` of [`Self::stamp_occupancy`]. A branch-free first pass per
+    /// block of columns (it vectorises) computes `d²` with the Taylor `atan` and every rejection
+    /// test as a select; cells that need the library `atan` go through [`Self::stamp_cell`], the
+    /// rest get the FOV gate (if any) and the max-scatter. Per cell the same operations as
+    /// [`Self::stamp_cell`], so the same bits.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn stamp_span(
+        &self,
+        sc: &mut RadarScratch,
+        j: u32,
+        g: &DetectionGeometry,
+        c0: usize,
+        c1: usize,
+        iy: usize,
+        qy: f32,
+        k: &StampConsts,
+    ) {
+        let StampConsts {
+            res,
+            side,
+            r_lo2,
+            r_hi2,
+            t_max,
+            inv_sr,
+            inv_st,
+            d2_max,
+            gate,
+            bore,
+        } = *k;
+        let mut d2s = [0.0f32; STAMP_BLOCK];
+        let mut big = [false; STAMP_BLOCK];
+        let mut b0 = c0;
+        while b0 <= c1 {
+            let len = (c1 + 1 - b0).min(STAMP_BLOCK);
+            for (i, (out, big)) in d2s[..len].iter_mut().zip(&mut big[..len]).enumerate() {
+                // `ix` < 2^24, so the i32 → f32 conversion gives the same value as usize → f32.
+                let qx = ((b0 + i) as i32 as f32 + 0.5) * res - g.sensor_m[0];
+                let r2 = qx * qx + qy * qy;
+                let dot = g.dir[0] * qx + g.dir[1] * qy;
+                let cross = g.dir[0] * qy - g.dir[1] * qx;
+                let pass =
+                    !(r2 < r_lo2 || r2 > r_hi2) && !(dot <= 0.0 || cross.abs() > t_max * dot);
+                let rq = r2.sqrt();
+                let tr = (rq - g.range_m) * inv_sr;
+                let x = cross / dot;
+                let small = x.abs() < 0.25;
+                let x2 = x * x;
+                let dth = x * (1.0 - x2 * (1.0 / 3.0 - x2 * 0.2));
+                let tt = dth * inv_st;
+                let d2 = tr * tr + tt * tt;
+                *out = if pass && small && !(d2 > d2_max) {
+                    d2
+                } else {
+                    f32::INFINITY
+                };
+                *big = pass && !small;
+            }
+            for i in 0..len {
+                let ix = b0 + i;
+                if big[i] {
+                    self.stamp_cell(sc, j, g, ix, iy, qy, k);
+                    continue;
+                }
+                let d2 = d2s[i];
+                if d2 == f32::INFINITY {
+                    continue;
+                }
+                if gate {
+                    let qx = (ix as f32 + 0.5) * res - g.sensor_m[0];
+                    let rq = (qx * qx + qy * qy).sqrt();
+                    let xs = bore[0] * qx + bore[1] * qy;
+                    let ys = bore[0] * qy - bore[1] * qx;
+                    if rq > self.fov_range(xs, ys) {
+                        continue;
+                    }
+                }
+                let c = ix + side * iy;
+                let cur = sc.d2[c];
+                if cur == f32::INFINITY || d2 < cur || (d2 == cur && j < sc.det[c]) {
+                    sc.d2[c] = d2;
+                    sc.det[c] = j;
                 }
             }
+            b0 += len;
         }
     }
 
