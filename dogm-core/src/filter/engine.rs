@@ -4,6 +4,8 @@
 //! 1. **Shift** (spec §5): the world-aligned grid is re-centred on the ego by whole cells
 //!    (`origin = floor(ego/res) − N/2`, recomputed from the exact pose, so no remainder is lost);
 //!    cells entering from outside get the prior. Particles live in metres and are not moved.
+//!    The planes are moved inside stage 4's pass, chunk by chunk right before each chunk's
+//!    update (one pass over the map instead of two); nothing in between reads them.
 //! 2. **Particle prediction and assignment** (spec §7 steps 1–2).
 //! 3. **ISM** (spec §4) → [`MeasurementGrid`].
 //! 4. **Bayes** (spec §6): `P⁻ = P·T(Δt)` for every cell, `P⁺ ∝ P⁻ ⊙ L` where there is
@@ -32,7 +34,7 @@ use crate::filter::ism::{Ism, MeasurementGrid, validate_input};
 use crate::filter::objects::{DetectedObject, extract_objects};
 use crate::filter::par::CELL_CHUNK;
 use crate::filter::particles::{ParticleFilter, ParticleStats, Particles, Placement};
-use crate::filter::view::{resample_map, resample_probs, shift_planes};
+use crate::filter::view::{resample_map, resample_probs, shift_cells};
 use crate::grid::{CellState, DogMap, EgoPose2, GridFrame, GridSpec, NUM_STATES};
 use crate::input::CycleInput;
 
@@ -42,13 +44,14 @@ const ANCHOR_LIMIT_CELLS: i64 = 4096;
 /// Wall-clock time of each stage of the last cycle (s).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct StageTimings {
-    /// Ego-motion shift of the grid.
+    /// Ego-motion shift bookkeeping (origin, particle anchor); the planes are moved in the
+    /// update pass and counted in [`Self::update_s`].
     pub shift_s: f64,
     /// Particle prediction, sort by cell, predicted mass.
     pub particle_predict_s: f64,
     /// Inverse sensor model.
     pub ism_s: f64,
-    /// Transition + Bayes update + clamp.
+    /// Shift of the planes + transition + Bayes update + clamp.
     pub update_s: f64,
     /// History stack, corrector, fusion, write-back (0 without a corrector).
     pub corrector_s: f64,
@@ -294,7 +297,6 @@ impl Dogm {
         let cycle_seed: u64 = rng.random();
         let spec = self.spec;
         let n = spec.cells();
-        let prior = self.params.bayes.prior;
 
         // 1. Shift.
         let t = Instant::now();
@@ -302,25 +304,17 @@ impl Dogm {
         let GridFrame::World { origin_cell: old } = self.map.frame else {
             return Err(FilterError::Shape("filter map is not world-aligned".into()));
         };
-        if self.cycles == 0 {
+        // The planes themselves are shifted inside the Bayes update (stage 4), chunk by chunk.
+        let shift = if self.cycles == 0 {
             self.map.frame = GridFrame::World {
                 origin_cell: origin,
             };
+            None
         } else if origin != old {
-            let delta = [origin[0] - old[0], origin[1] - old[1]];
-            shift_planes(
-                &spec,
-                &self.map.planes,
-                &mut self.scratch,
-                NUM_STATES,
-                delta,
-                &prior,
-            );
-            std::mem::swap(&mut self.map.planes, &mut self.scratch);
-            self.map.frame = GridFrame::World {
-                origin_cell: origin,
-            };
-        }
+            Some([origin[0] - old[0], origin[1] - old[1]])
+        } else {
+            None
+        };
         let res64 = f64::from(spec.resolution_m);
         if self.pf.particles().is_empty() {
             self.anchor_cell = origin;
@@ -367,7 +361,10 @@ impl Dogm {
 
         // 4. Transition + Bayes update.
         let t = Instant::now();
-        self.bayes_update(dt_s);
+        self.bayes_update(dt_s, shift);
+        self.map.frame = GridFrame::World {
+            origin_cell: origin,
+        };
         self.timings.update_s = t.elapsed().as_secs_f64();
 
         // 5. Corrector + fusion.
@@ -406,7 +403,9 @@ impl Dogm {
         Ok(&self.map)
     }
 
-    fn bayes_update(&mut self, dt_s: f64) {
+    /// Stage 4; with `shift = Some(delta)` the planes are first shifted by `delta` cells (new
+    /// cells = prior), chunk by chunk into the scratch planes, which then become the map.
+    fn bayes_update(&mut self, dt_s: f64, shift: Option<[i64; 2]>) {
         let n = self.spec.cells();
         let b = &self.params.bayes;
         let tm = transition_matrix(&b.rates_per_s, dt_s);
@@ -416,6 +415,51 @@ impl Dogm {
         let (l1, rest) = rest.split_at(n);
         let (l2, l3) = rest.split_at(n);
         let m_pred = self.pf.predicted_mass();
+        if let Some(delta) = shift {
+            let spec = self.spec;
+            let src = &self.map.planes;
+            let (p0, rest) = self.scratch.split_at_mut(n);
+            let (p1, rest) = rest.split_at_mut(n);
+            let (p2, p3) = rest.split_at_mut(n);
+            (
+                (
+                    p0.par_chunks_mut(CELL_CHUNK),
+                    p1.par_chunks_mut(CELL_CHUNK),
+                    p2.par_chunks_mut(CELL_CHUNK),
+                    p3[..n].par_chunks_mut(CELL_CHUNK),
+                ),
+                (
+                    l0.par_chunks(CELL_CHUNK),
+                    l1.par_chunks(CELL_CHUNK),
+                    l2.par_chunks(CELL_CHUNK),
+                    l3[..n].par_chunks(CELL_CHUNK),
+                ),
+                m_pred.par_chunks(CELL_CHUNK),
+            )
+                .into_par_iter()
+                .enumerate()
+                .for_each(|(k, ((a, bb, c, d), (la, lb, lc, ld), m))| {
+                    let c0 = k * CELL_CHUNK;
+                    for (s, out) in [&mut *a, &mut *bb, &mut *c, &mut *d]
+                        .into_iter()
+                        .enumerate()
+                    {
+                        shift_cells(&spec, &src[s * n..(s + 1) * n], out, c0, delta, prior[s]);
+                    }
+                    predict_update(
+                        [a, bb, c, d],
+                        [la, lb, lc, ld],
+                        m,
+                        &tm,
+                        kappa,
+                        p_min,
+                        p_max,
+                        prior,
+                    );
+                });
+            std::mem::swap(&mut self.map.planes, &mut self.scratch);
+            return;
+        }
         let (p0, rest) = self.map.planes.split_at_mut(n);
         let (p1, rest) = rest.split_at_mut(n);
         let (p2, p3) = rest.split_at_mut(n);

@@ -4,7 +4,7 @@
 //!
 //! Conventions:
 //! - The filter grid is world-aligned and only ever *shifted* by whole cells
-//!   ([`shift_planes`]); it is never resampled, so the filter state is not blurred and no sub-cell
+//!   ([`shift_cells`]); it is never resampled, so the filter state is not blurred and no sub-cell
 //!   remainder is lost (the origin is recomputed from the exact ego position each cycle).
 //! - Resampling is nearest-neighbour: target cell centre → world point → source cell. A convex
 //!   mix would also be valid for probabilities, but nearest keeps maps bit-exact under pure
@@ -193,45 +193,45 @@ pub fn resample_map(src: &DogMap, dst: &mut DogMap, fill: [f32; NUM_STATES]) {
         });
 }
 
-/// Shifts `n_planes` channel-major planes from `src` into `dst` for an origin change of
-/// `delta = new_origin − old_origin` cells: `dst[ix, iy] = src[ix + dx, iy + dy]`, cells coming
-/// from outside get `fill[plane]`.
-pub(crate) fn shift_planes(
+/// Shifts one plane for an origin change of `delta = new_origin − old_origin` cells, for the
+/// cells `c0..c0 + dst.len()` of the new grid: `dst[ix, iy] = src[ix + dx, iy + dy]`, cells
+/// coming from outside get `fill`. Works on any cell range (the engine shifts chunk by chunk,
+/// right before the Bayes update of the chunk, so the shifted values are still in cache).
+pub(crate) fn shift_cells(
     spec: &GridSpec,
     src: &[f32],
     dst: &mut [f32],
-    n_planes: usize,
+    c0: usize,
     delta: [i64; 2],
-    fill: &[f32],
+    fill: f32,
 ) {
-    let n = spec.cells();
     let side = spec.side();
     let side_i = side as i64;
-    dst[..n_planes * n]
-        .par_chunks_mut(side)
-        .enumerate()
-        .for_each(|(row, out)| {
-            let plane = row / side;
-            let iy = (row % side) as i64;
-            let sy = iy + delta[1];
-            let f = fill[plane];
-            if sy < 0 || sy >= side_i {
-                out.fill(f);
-                return;
-            }
-            let src_row =
-                &src[plane * n + sy as usize * side..plane * n + (sy as usize + 1) * side];
-            // Source columns ix + dx for ix in 0..side, clipped.
-            let dx = delta[0];
-            let lo = (-dx).clamp(0, side_i) as usize; // first ix with a source
-            let hi = (side_i - dx).clamp(0, side_i) as usize; // one past the last
-            out[..lo].fill(f);
-            out[hi.max(lo)..].fill(f);
-            if lo < hi {
-                let s0 = (lo as i64 + dx) as usize;
-                out[lo..hi].copy_from_slice(&src_row[s0..s0 + (hi - lo)]);
-            }
-        });
+    let end = c0 + dst.len();
+    let mut c = c0;
+    while c < end {
+        let iy = c / side;
+        let ix0 = c % side;
+        let row_end = ((iy + 1) * side).min(end);
+        let ix1 = ix0 + (row_end - c);
+        let out = &mut dst[c - c0..row_end - c0];
+        c = row_end;
+        let sy = iy as i64 + delta[1];
+        if sy < 0 || sy >= side_i {
+            out.fill(fill);
+            continue;
+        }
+        // Columns ix with a source column ix + dx inside the grid, clipped to ix0..ix1.
+        let dx = delta[0];
+        let lo = ((-dx).clamp(0, side_i) as usize).clamp(ix0, ix1);
+        let hi = ((side_i - dx).clamp(0, side_i) as usize).clamp(lo, ix1);
+        out[..lo - ix0].fill(fill);
+        out[hi - ix0..].fill(fill);
+        if lo < hi {
+            let s0 = sy as usize * side + (lo as i64 + dx) as usize;
+            out[lo - ix0..hi - ix0].copy_from_slice(&src[s0..s0 + (hi - lo)]);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -244,14 +244,28 @@ mod tests {
         let spec = GridSpec::new(4.0, 1.0)?; // 4 × 4
         let src: Vec<f32> = (0..16).map(|v| v as f32).collect();
         let mut dst = vec![0.0; 16];
-        shift_planes(&spec, &src, &mut dst, 1, [1, 0], &[-1.0]);
+        shift_cells(&spec, &src, &mut dst, 0, [1, 0], -1.0);
         // dst[ix, iy] = src[ix + 1, iy]
         assert_eq!(&dst[0..4], &[1.0, 2.0, 3.0, -1.0]);
-        shift_planes(&spec, &src, &mut dst, 1, [-1, 2], &[-1.0]);
+        shift_cells(&spec, &src, &mut dst, 0, [-1, 2], -1.0);
         assert_eq!(&dst[0..4], &[-1.0, 8.0, 9.0, 10.0]);
         assert_eq!(&dst[8..12], &[-1.0; 4]);
-        shift_planes(&spec, &src, &mut dst, 1, [9, 0], &[-1.0]);
+        shift_cells(&spec, &src, &mut dst, 0, [9, 0], -1.0);
         assert!(dst.iter().all(|v| *v == -1.0));
+        // Any cell range (not row-aligned) gives the same values as the whole plane.
+        for delta in [[1, 0], [-1, 2], [2, -1], [0, 0], [-3, -3], [5, 1]] {
+            let mut whole = vec![0.0; 16];
+            shift_cells(&spec, &src, &mut whole, 0, delta, -1.0);
+            for (c0, c1) in [(0, 3), (3, 9), (9, 16), (5, 6)] {
+                let mut part = vec![0.0; c1 - c0];
+                shift_cells(&spec, &src, &mut part, c0, delta, -1.0);
+                assert_eq!(
+                    &part[..],
+                    &whole[c0..c1],
+                    "delta {delta:?} cells {c0}..{c1}"
+                );
+            }
+        }
         Ok(())
     }
 
