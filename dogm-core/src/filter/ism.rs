@@ -458,7 +458,8 @@ impl Ism {
         }
 
         // Phase A: occupancy footprints, one radar per task (each radar has its own scratch and
-        // free-range bins), then merged sequentially in radar order (deterministic products).
+        // free-range bins; merged row by row in phase B, in radar order), and beside them the
+        // distance map `d_meas` (its own buffers).
         let n_cells = self.spec.cells();
         while self.scratch.len() < n_radars {
             self.scratch
@@ -469,23 +470,29 @@ impl Ism {
         {
             let this = &*self;
             let dets = &out.detections;
-            scratch[..n_radars]
-                .par_iter_mut()
-                .zip(free_bins.par_chunks_mut(this.n_bins))
-                .enumerate()
-                .with_max_len(1)
-                .for_each(|(r, (sc, bins))| {
-                    let view = &input.radars[r];
-                    let (sb, cb) = (view.yaw_world_rad as f32).sin_cos();
-                    sc.clear();
-                    for (j, g) in dets.iter().enumerate() {
-                        if g.view as usize != r || !g.usable {
-                            continue;
-                        }
-                        this.stamp_occupancy(sc, j as u32, g, [cb, sb]);
-                        this.block_free(bins, g);
-                    }
-                });
+            let (d_meas, d_cells) = (&mut out.d_meas_m, &mut out.dmeas_cells);
+            rayon::join(
+                || {
+                    scratch[..n_radars]
+                        .par_iter_mut()
+                        .zip(free_bins.par_chunks_mut(this.n_bins))
+                        .enumerate()
+                        .with_max_len(1)
+                        .for_each(|(r, (sc, bins))| {
+                            let view = &input.radars[r];
+                            let (sb, cb) = (view.yaw_world_rad as f32).sin_cos();
+                            sc.clear();
+                            for (j, g) in dets.iter().enumerate() {
+                                if g.view as usize != r || !g.usable {
+                                    continue;
+                                }
+                                this.stamp_occupancy(sc, j as u32, g, [cb, sb]);
+                                this.block_free(bins, g);
+                            }
+                        })
+                },
+                || this.stamp_d_meas(fusion, dets, d_meas, d_cells),
+            );
         }
         self.free_bins = free_bins;
         // Largest free range per radar and bin group (bounds phase B's candidate cells).
@@ -497,7 +504,6 @@ impl Ism {
                 self.group_range.push(m);
             }
         }
-        self.stamp_d_meas(fusion, out);
 
         // Phase B, parallel over row blocks (each cell is independent). Per row: start from
         // "no evidence", merge the radars' occupancy footprints in radar order (the same
@@ -928,11 +934,18 @@ impl Ism {
         }
     }
 
-    fn stamp_d_meas(&self, fusion: &FusionParams, out: &mut MeasurementGrid) {
+    /// Fills `d_meas` around every detection (`cells` lists the cells made finite).
+    fn stamp_d_meas(
+        &self,
+        fusion: &FusionParams,
+        dets: &[DetectionGeometry],
+        d_meas: &mut [f32],
+        cells: &mut Vec<u32>,
+    ) {
         let res = self.spec.resolution_m;
         let side = self.spec.side() as i64;
         let radius = fusion.d_min_m.max(0.0);
-        for g in &out.detections {
+        for g in dets {
             let ix0 = (((g.pos_m[0] - radius) / res).floor() as i64).max(0);
             let ix1 = (((g.pos_m[0] + radius) / res).floor() as i64).min(side - 1);
             let iy0 = (((g.pos_m[1] - radius) / res).floor() as i64).max(0);
@@ -949,11 +962,11 @@ impl Ism {
                         DistanceMetric::L2 => (dx * dx + dy * dy).sqrt(),
                     };
                     let c = (ix + side * iy) as usize;
-                    if d < out.d_meas_m[c] {
-                        if out.d_meas_m[c].is_infinite() {
-                            out.dmeas_cells.push(c as u32);
+                    if d < d_meas[c] {
+                        if d_meas[c].is_infinite() {
+                            cells.push(c as u32);
                         }
-                        out.d_meas_m[c] = d;
+                        d_meas[c] = d;
                     }
                 }
             }
