@@ -12,9 +12,20 @@
 //! previous *outputs*, i.e. fused maps when a corrector runs); the trainer can keep its own to
 //! build training inputs from any sequence of maps.
 
+use rayon::prelude::*;
+
 use crate::error::FilterError;
+use crate::filter::par::CELL_CHUNK;
 use crate::filter::view::resample_probs;
 use crate::grid::{DogMap, EgoPose2, GridFrame, GridSpec, NUM_STATES};
+
+/// `dst.copy_from_slice(src)` in parallel chunks (a map is several MB; the copy runs every
+/// cycle).
+fn par_copy(dst: &mut [f32], src: &[f32]) {
+    dst.par_chunks_mut(CELL_CHUNK)
+        .zip(src.par_chunks(CELL_CHUNK))
+        .for_each(|(d, s)| d.copy_from_slice(s));
+}
 
 #[derive(Debug, Clone)]
 struct Entry {
@@ -117,7 +128,7 @@ impl History {
         let e = &mut self.entries[self.head];
         e.frame = frame;
         e.timestamp_us = timestamp_us;
-        e.planes.copy_from_slice(planes);
+        par_copy(&mut e.planes, planes);
         Ok(())
     }
 
@@ -130,7 +141,7 @@ impl History {
         let e = &mut self.entries[self.head];
         e.frame = map.frame;
         e.timestamp_us = map.timestamp_us;
-        e.planes.copy_from_slice(&map.planes);
+        par_copy(&mut e.planes, &map.planes);
         Ok(())
     }
 
