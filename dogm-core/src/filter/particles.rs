@@ -42,7 +42,11 @@ pub const NO_CELL: u32 = u32::MAX;
 #[inline(always)]
 fn floor_i64(v: f32) -> i64 {
     let t = v as i64;
-    if (t as f32) > v { t.saturating_sub(1) } else { t }
+    if (t as f32) > v {
+        t.saturating_sub(1)
+    } else {
+        t
+    }
 }
 
 /// Particles, structure of arrays (all vectors have the same length).
@@ -189,6 +193,10 @@ pub struct ParticleFilter {
     cum: Vec<f64>,
     chunk_sums: Vec<f64>,
     chunk_sums2: Vec<f64>,
+    /// Cells whose velocity moments the last update wrote (ascending); all others are zero if
+    /// `vel_known`.
+    vel_cells: Vec<u32>,
+    vel_known: bool,
     stats: ParticleStats,
 }
 
@@ -223,6 +231,8 @@ impl ParticleFilter {
             cum: Vec::with_capacity(pool_cap),
             chunk_sums: vec![0.0; n_chunks_pool],
             chunk_sums2: vec![0.0; n_chunks_pool],
+            vel_cells: Vec::with_capacity(n),
+            vel_known: false,
             stats: ParticleStats::default(),
             p,
         }
@@ -249,6 +259,7 @@ impl ParticleFilter {
         self.pool.set_len(0);
         self.n_persistent = 0;
         self.n_born = 0;
+        self.vel_known = false;
     }
 
     /// Moves the anchor by `delta_cells` (new anchor − old anchor), shifting every position.
@@ -512,8 +523,7 @@ impl ParticleFilter {
             .enumerate()
             .for_each(|(k, (ma, mu))| {
                 let c0 = k * CELL_CHUNK;
-                ma.fill(0.0);
-                mu.fill(0.0);
+                // Only cells with particles are written (and read, in (d)).
                 for_each_cell_run(start, cells, c0, ma.len(), |i, a, b| {
                     let c = c0 + i;
                     let s_hat: f64 = w_hat[a..b].iter().map(|v| f64::from(*v)).sum();
@@ -547,9 +557,13 @@ impl ParticleFilter {
                 });
         }
 
-        // (e) velocity moments of the persistent particles.
+        // (e) velocity moments of the persistent particles. Outside `vel_cells` (the cells that
+        // had particles last time) the outputs are already zero, so only those cells are cleared
+        // (everything, the first time).
         {
             let pool = &self.pool;
+            let prev = &self.vel_cells;
+            let prev_known = self.vel_known;
             let (vmx, vmy) = vel_mean.split_at_mut(n);
             let (cxx, rest) = vel_cov.split_at_mut(n);
             let (cyy, cxy) = rest.split_at_mut(n);
@@ -564,8 +578,21 @@ impl ParticleFilter {
                 .enumerate()
                 .for_each(|(k, (mx, my, xx, yy, xy))| {
                     let c0 = k * CELL_CHUNK;
-                    for o in [&mut *mx, &mut *my, &mut *xx, &mut *yy, &mut *xy] {
-                        o.fill(0.0);
+                    if prev_known {
+                        let p0 = prev.partition_point(|c| (*c as usize) < c0);
+                        let p1 = prev.partition_point(|c| (*c as usize) < c0 + mx.len());
+                        for &c in &prev[p0..p1] {
+                            let i = c as usize - c0;
+                            mx[i] = 0.0;
+                            my[i] = 0.0;
+                            xx[i] = 0.0;
+                            yy[i] = 0.0;
+                            xy[i] = 0.0;
+                        }
+                    } else {
+                        for o in [&mut *mx, &mut *my, &mut *xx, &mut *yy, &mut *xy] {
+                            o.fill(0.0);
+                        }
                     }
                     for_each_cell_run(start, &pool.cell[..np], c0, mx.len(), |i, a, b| {
                         let mut s = [0.0f64; 6];
@@ -591,6 +618,12 @@ impl ParticleFilter {
                 });
         }
 
+        // The cells written above, for the next cycle's clearing.
+        self.vel_cells.clear();
+        for_each_cell_run(&self.start, &self.pool.cell[..np], 0, n, |c, _, _| {
+            self.vel_cells.push(c as u32);
+        });
+        self.vel_known = true;
         // (f) birth counts (sequential: one pass over the cells, deterministic).
         let v_target = if dynamic_mass > 0.0 {
             ((pp.particles_per_mass * dynamic_mass).ceil() as usize)
