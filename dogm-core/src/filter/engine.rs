@@ -9,7 +9,8 @@
 //! 2. **Particle prediction and assignment** (spec §7 steps 1–2).
 //! 3. **ISM** (spec §4) → [`MeasurementGrid`].
 //! 4. **Bayes** (spec §6): `P⁻ = P·T(Δt)` for every cell, `P⁺ ∝ P⁻ ⊙ L` where there is
-//!    evidence, clamped into `[p_min, p_max]`.
+//!    evidence, clamped into `[p_min, p_max]`. The same pass writes the result into the history
+//!    (the corrector's stack, [`History`]).
 //! 5. **Corrector + fusion** (optional, spec §9): the K newest maps in the current ego view go to
 //!    the corrector; its output is resampled onto the filter grid, fused by Table I and written
 //!    back as the state (= the next cycle's prior).
@@ -361,23 +362,22 @@ impl Dogm {
 
         // 4. Transition + Bayes update.
         let t = Instant::now();
-        self.bayes_update(dt_s, shift);
         self.map.frame = GridFrame::World {
             origin_cell: origin,
         };
+        self.map.timestamp_us = input.timestamp_us;
+        self.bayes_update(dt_s, shift);
         self.timings.update_s = t.elapsed().as_secs_f64();
 
         // 5. Corrector + fusion.
         let t = Instant::now();
         let mut fused_ran = false;
-        self.map.timestamp_us = input.timestamp_us;
         match corrector {
             Some(c) => {
                 self.correct(c)?;
                 fused_ran = true;
             }
             None => {
-                self.history.push(&self.map)?;
                 self.stack_maps = 0;
             }
         }
@@ -404,7 +404,9 @@ impl Dogm {
     }
 
     /// Stage 4; with `shift = Some(delta)` the planes are first shifted by `delta` cells (new
-    /// cells = prior), chunk by chunk into the scratch planes, which then become the map.
+    /// cells = prior), chunk by chunk into the scratch planes, which then become the map. Each
+    /// updated chunk is also copied into the history's new newest entry (`map.frame` and
+    /// `map.timestamp_us` must already be this cycle's), while it is still in cache.
     fn bayes_update(&mut self, dt_s: f64, shift: Option<[i64; 2]>) {
         let n = self.spec.cells();
         let b = &self.params.bayes;
@@ -415,6 +417,18 @@ impl Dogm {
         let (l1, rest) = rest.split_at(n);
         let (l2, l3) = rest.split_at(n);
         let m_pred = self.pf.predicted_mass();
+        let slot = self
+            .history
+            .begin_push(self.map.frame, self.map.timestamp_us);
+        let (h0, rest) = slot.split_at_mut(n);
+        let (h1, rest) = rest.split_at_mut(n);
+        let (h2, h3) = rest.split_at_mut(n);
+        let hist = (
+            h0.par_chunks_mut(CELL_CHUNK),
+            h1.par_chunks_mut(CELL_CHUNK),
+            h2.par_chunks_mut(CELL_CHUNK),
+            h3[..n].par_chunks_mut(CELL_CHUNK),
+        );
         if let Some(delta) = shift {
             let spec = self.spec;
             let src = &self.map.planes;
@@ -435,28 +449,35 @@ impl Dogm {
                     l3[..n].par_chunks(CELL_CHUNK),
                 ),
                 m_pred.par_chunks(CELL_CHUNK),
+                hist,
             )
                 .into_par_iter()
                 .enumerate()
-                .for_each(|(k, ((a, bb, c, d), (la, lb, lc, ld), m))| {
-                    let c0 = k * CELL_CHUNK;
-                    for (s, out) in [&mut *a, &mut *bb, &mut *c, &mut *d]
-                        .into_iter()
-                        .enumerate()
-                    {
-                        shift_cells(&spec, &src[s * n..(s + 1) * n], out, c0, delta, prior[s]);
-                    }
-                    predict_update(
-                        [a, bb, c, d],
-                        [la, lb, lc, ld],
-                        m,
-                        &tm,
-                        kappa,
-                        p_min,
-                        p_max,
-                        prior,
-                    );
-                });
+                .for_each(
+                    |(k, ((a, bb, c, d), (la, lb, lc, ld), m, (ha, hb, hc, hd)))| {
+                        let c0 = k * CELL_CHUNK;
+                        for (s, out) in [&mut *a, &mut *bb, &mut *c, &mut *d]
+                            .into_iter()
+                            .enumerate()
+                        {
+                            shift_cells(&spec, &src[s * n..(s + 1) * n], out, c0, delta, prior[s]);
+                        }
+                        predict_update(
+                            [a, bb, c, d],
+                            [la, lb, lc, ld],
+                            m,
+                            &tm,
+                            kappa,
+                            p_min,
+                            p_max,
+                            prior,
+                        );
+                        ha.copy_from_slice(a);
+                        hb.copy_from_slice(bb);
+                        hc.copy_from_slice(c);
+                        hd.copy_from_slice(d);
+                    },
+                );
             std::mem::swap(&mut self.map.planes, &mut self.scratch);
             return;
         }
@@ -477,11 +498,12 @@ impl Dogm {
                 l3[..n].par_chunks(CELL_CHUNK),
             ),
             m_pred.par_chunks(CELL_CHUNK),
+            hist,
         )
             .into_par_iter()
-            .for_each(|((a, bb, c, d), (la, lb, lc, ld), m)| {
+            .for_each(|((a, bb, c, d), (la, lb, lc, ld), m, (ha, hb, hc, hd))| {
                 predict_update(
-                    [a, bb, c, d],
+                    [&mut *a, &mut *bb, &mut *c, &mut *d],
                     [la, lb, lc, ld],
                     m,
                     &tm,
@@ -490,6 +512,10 @@ impl Dogm {
                     p_max,
                     prior,
                 );
+                ha.copy_from_slice(a);
+                hb.copy_from_slice(bb);
+                hc.copy_from_slice(c);
+                hd.copy_from_slice(d);
             });
     }
 
@@ -499,7 +525,7 @@ impl Dogm {
         if self.stack.len() != k * n4 {
             self.stack.resize(k * n4, 0.0);
         }
-        self.history.push(&self.map)?;
+        // The Bayes update already pushed this cycle's map into the history.
         self.history.stack_into(&self.ego, k, &mut self.stack)?;
         self.stack_maps = k;
         corrector.correct(&self.spec, &self.stack, &mut self.net_ego)?;

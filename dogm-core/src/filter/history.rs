@@ -119,6 +119,15 @@ impl History {
         planes: &[f32],
     ) -> Result<(), FilterError> {
         self.check(spec, planes)?;
+        let slot = self.begin_push(frame, timestamp_us);
+        par_copy(slot, planes);
+        Ok(())
+    }
+
+    /// Starts a new newest entry (dropping the oldest when full) laid out in `frame` and returns
+    /// its `4 × cells` planes, which the caller must fill (the engine writes them from inside
+    /// its update pass instead of copying the finished map).
+    pub(crate) fn begin_push(&mut self, frame: GridFrame, timestamp_us: i64) -> &mut [f32] {
         self.head = if self.len == 0 {
             0
         } else {
@@ -128,8 +137,7 @@ impl History {
         let e = &mut self.entries[self.head];
         e.frame = frame;
         e.timestamp_us = timestamp_us;
-        par_copy(&mut e.planes, planes);
-        Ok(())
+        &mut e.planes
     }
 
     /// Replaces the newest map (e.g. with the fused version of the current cycle).
