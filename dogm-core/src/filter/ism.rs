@@ -32,6 +32,7 @@ use rayon::prelude::*;
 
 use crate::error::FilterError;
 use crate::filter::config::{DistanceMetric, FusionParams, IsmParams};
+use crate::filter::round::{ceil_i64, floor_i64};
 use crate::grid::{GridSpec, NUM_STATES};
 use crate::input::CycleInput;
 
@@ -746,8 +747,8 @@ impl Ism {
                 if a_m.partial_cmp(&b_m).is_none_or(|o| o.is_gt()) {
                     continue;
                 }
-                let c0 = ((to_col(a_m).floor() as i64) - 1).max(next);
-                let c1 = ((to_col(b_m).ceil() as i64) + 1).min(ix1);
+                let c0 = (floor_i64(to_col(a_m)) - 1).max(next);
+                let c1 = (ceil_i64(to_col(b_m)) + 1).min(ix1);
                 if c0 > c1 {
                     continue;
                 }
@@ -1024,8 +1025,8 @@ impl Ism {
             if empty || lo > hi {
                 continue;
             }
-            let c0 = (((s[0] + lo) / res - 0.5).floor() as i64 - 1).max(0);
-            let c1 = (((s[0] + hi) / res - 0.5).ceil() as i64 + 1).min(side as i64 - 1);
+            let c0 = (floor_i64((s[0] + lo) / res - 0.5) - 1).max(0);
+            let c1 = (ceil_i64((s[0] + hi) / res - 0.5) + 1).min(side as i64 - 1);
             if c0 <= c1 {
                 iv[n_iv] = (c0, c1);
                 n_iv += 1;

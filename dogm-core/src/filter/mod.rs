@@ -19,6 +19,7 @@ pub mod ism;
 pub mod objects;
 mod par;
 pub mod particles;
+mod round;
 pub mod view;
 
 pub use config::{DogmConfig, DogmParams};

@@ -31,23 +31,11 @@ use rayon::prelude::*;
 use crate::filter::config::ParticleParams;
 use crate::filter::ism::{MeasurementGrid, NO_DETECTION};
 use crate::filter::par::{self, CELL_CHUNK, PARTICLE_CHUNK};
+use crate::filter::round::floor_i64;
 use crate::grid::GridSpec;
 
 /// `cell` value of a particle outside the grid.
 pub const NO_CELL: u32 = u32::MAX;
-
-/// `v.floor() as i64` without the `floorf` library call (the baseline x86-64 target has no
-/// rounding instruction): truncate, then step down for negative non-integers. Same value for
-/// every input, NaN (0) and saturation included.
-#[inline(always)]
-fn floor_i64(v: f32) -> i64 {
-    let t = v as i64;
-    if (t as f32) > v {
-        t.saturating_sub(1)
-    } else {
-        t
-    }
-}
 
 /// Particles, structure of arrays (all vectors have the same length).
 #[derive(Debug, Clone, Default, PartialEq)]
