@@ -424,29 +424,41 @@ impl ParticleFilter {
             .enumerate()
             .for_each(|(k, (rb, rp, pa, s_dyn, s_born))| {
                 let c0 = k * CELL_CHUNK;
-                let (mut sd, mut sb) = (0.0f64, 0.0f64);
-                for i in 0..rb.len() {
-                    let c = c0 + i;
-                    let pd = p_d[c];
+                let len = rb.len();
+                let (p_u, p_f, p_s) = (
+                    &p_all[c0..c0 + len],
+                    &p_all[n + c0..n + c0 + len],
+                    &p_all[2 * n + c0..2 * n + c0 + len],
+                );
+                let (p_d, m_pred) = (&p_d[c0..c0 + len], &m_pred[c0..c0 + len]);
+                // Per-cell values first (no loop-carried sums, so this loop vectorises) ...
+                for i in 0..len {
+                    let pd = p_d[i];
                     let m_dyn = if pd >= pp.p_keep { pd } else { 0.0 };
-                    let is_d =
-                        m_dyn > 0.0 && pd > p_all[c] && pd > p_all[n + c] && pd > p_all[2 * n + c];
-                    let mp = m_pred[c].min(1.0);
-                    let born = if is_d {
-                        let pb = pp.p_birth * (1.0 - mp);
-                        m_dyn * pb / (mp + pb)
-                    } else {
-                        0.0
-                    };
+                    let is_d = m_dyn > 0.0 && pd > p_u[i] && pd > p_f[i] && pd > p_s[i];
+                    let mp = m_pred[i].min(1.0);
+                    let pb = pp.p_birth * (1.0 - mp);
+                    let born = if is_d { m_dyn * pb / (mp + pb) } else { 0.0 };
                     rb[i] = born;
                     rp[i] = (m_dyn - born).max(0.0);
-                    pa[i] = if newly_dynamic.is_some_and(|nd| nd[c]) {
-                        0.0
-                    } else {
-                        p_assoc[c]
-                    };
-                    sd += f64::from(m_dyn);
-                    sb += f64::from(born);
+                }
+                match newly_dynamic {
+                    Some(nd) => {
+                        for i in 0..len {
+                            pa[i] = if nd[c0 + i] { 0.0 } else { p_assoc[c0 + i] };
+                        }
+                    }
+                    None => pa.copy_from_slice(&p_assoc[c0..c0 + len]),
+                }
+                // ... then the f64 sums in cell order, skipping cells that add +0 (the sums are
+                // ≥ +0, so skipping them changes no bit).
+                let (mut sd, mut sb) = (0.0f64, 0.0f64);
+                for i in 0..len {
+                    let pd = p_d[i];
+                    if pd >= pp.p_keep {
+                        sd += f64::from(pd);
+                        sb += f64::from(rb[i]);
+                    }
                 }
                 *s_dyn = sd;
                 *s_born = sb;
@@ -627,19 +639,27 @@ impl ParticleFilter {
             let mut cum = 0.0f64;
             let mut prev = 0u32;
             // `birth_first`/`birth_count` are only read for cells that get births (ρ_b > 0), so
-            // only those are written.
-            for c in 0..n {
-                let rb = self.rho_b[c];
-                if rb > 0.0 {
-                    self.birth_first[c] = prev;
-                    cum += f64::from(rb) * scale;
-                    let next = (cum.floor() as u32).min(vb as u32);
-                    let count = next - prev;
-                    self.birth_count[c] = count;
-                    for _ in 0..count {
-                        self.birth_cell.push(c as u32);
+            // only those are written. Blocks whose ρ_b are all +0 (most of the grid) are skipped
+            // by an OR of the bit patterns (vectorises; any other value goes the normal way).
+            const BLOCK: usize = 64;
+            for b0 in (0..n).step_by(BLOCK) {
+                let b1 = (b0 + BLOCK).min(n);
+                if self.rho_b[b0..b1].iter().fold(0u32, |a, v| a | v.to_bits()) == 0 {
+                    continue;
+                }
+                for c in b0..b1 {
+                    let rb = self.rho_b[c];
+                    if rb > 0.0 {
+                        self.birth_first[c] = prev;
+                        cum += f64::from(rb) * scale;
+                        let next = (cum.floor() as u32).min(vb as u32);
+                        let count = next - prev;
+                        self.birth_count[c] = count;
+                        for _ in 0..count {
+                            self.birth_cell.push(c as u32);
+                        }
+                        prev = next;
                     }
-                    prev = next;
                 }
             }
         }
