@@ -3,8 +3,9 @@
 //!
 //! Besides the criterion measurements (`step/threads_1`, `step/threads_2`, `objects`), the
 //! bench prints, before criterion starts:
-//! - the per-stage medians (shift, particle predict, ISM, update, particle update, total) over
-//!   100 warmed-up cycles for each thread count;
+//! - the per-stage medians (shift bookkeeping, particle predict, ISM, plane shift + Bayes update
+//!   (the planes are shifted inside the update pass), particle update, total) over 100
+//!   warmed-up cycles for each thread count;
 //! - the number of heap allocations (and bytes) during 50 warmed-up steps, counted by a
 //!   `stats_alloc` global allocator — the step is meant to allocate nothing;
 //! - with one thread, the median CPU time of the step (worker thread, `/proc/thread-self/
@@ -189,8 +190,8 @@ fn breakdown(threads: usize, inputs: &[CycleInput]) {
         }
         let col = |f: fn(&StageTimings) -> f64| median(&mut t.iter().map(f).collect::<Vec<_>>()) * 1e3;
         println!(
-            "dogm_step stages, {threads} thread(s), median of 100 cycles (ms): shift {:.2} | \
-             particle predict+sort {:.2} | ISM {:.2} | update {:.2} | particle update+birth+resample {:.2} | \
+            "dogm_step stages, {threads} thread(s), median of 100 cycles (ms): shift bookkeeping {:.2} | \
+             particle predict+sort {:.2} | ISM {:.2} | plane shift+update {:.2} | particle update+birth+resample {:.2} | \
              total {:.2}; particles median {:.0}",
             col(|s| s.shift_s),
             col(|s| s.particle_predict_s),
