@@ -766,7 +766,13 @@ impl Ism {
     /// rest get the FOV gate (if any) and the max-scatter. Per cell the same operations as
     /// [`Self::stamp_cell`], so the same bits.
     #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
+    // The negated comparisons are deliberate: they reject exactly what the early returns of
+    // `stamp_cell` reject, NaN included (a NaN passes there, so it must pass here too).
+    #[allow(
+        clippy::too_many_arguments,
+        clippy::nonminimal_bool,
+        clippy::neg_cmp_op_on_partial_ord
+    )]
     fn stamp_span(
         &self,
         sc: &mut RadarScratch,
