@@ -12,9 +12,20 @@
 //! previous *outputs*, i.e. fused maps when a corrector runs); the trainer can keep its own to
 //! build training inputs from any sequence of maps.
 
+use rayon::prelude::*;
+
 use crate::error::FilterError;
+use crate::filter::par::CELL_CHUNK;
 use crate::filter::view::resample_probs;
 use crate::grid::{DogMap, EgoPose2, GridFrame, GridSpec, NUM_STATES};
+
+/// `dst.copy_from_slice(src)` in parallel chunks (a map is several MB; the copy runs every
+/// cycle).
+fn par_copy(dst: &mut [f32], src: &[f32]) {
+    dst.par_chunks_mut(CELL_CHUNK)
+        .zip(src.par_chunks(CELL_CHUNK))
+        .for_each(|(d, s)| d.copy_from_slice(s));
+}
 
 #[derive(Debug, Clone)]
 struct Entry {
@@ -108,6 +119,15 @@ impl History {
         planes: &[f32],
     ) -> Result<(), FilterError> {
         self.check(spec, planes)?;
+        let slot = self.begin_push(frame, timestamp_us);
+        par_copy(slot, planes);
+        Ok(())
+    }
+
+    /// Starts a new newest entry (dropping the oldest when full) laid out in `frame` and returns
+    /// its `4 × cells` planes, which the caller must fill (the engine writes them from inside
+    /// its update pass instead of copying the finished map).
+    pub(crate) fn begin_push(&mut self, frame: GridFrame, timestamp_us: i64) -> &mut [f32] {
         self.head = if self.len == 0 {
             0
         } else {
@@ -117,8 +137,7 @@ impl History {
         let e = &mut self.entries[self.head];
         e.frame = frame;
         e.timestamp_us = timestamp_us;
-        e.planes.copy_from_slice(planes);
-        Ok(())
+        &mut e.planes
     }
 
     /// Replaces the newest map (e.g. with the fused version of the current cycle).
@@ -130,7 +149,7 @@ impl History {
         let e = &mut self.entries[self.head];
         e.frame = map.frame;
         e.timestamp_us = map.timestamp_us;
-        e.planes.copy_from_slice(&map.planes);
+        par_copy(&mut e.planes, &map.planes);
         Ok(())
     }
 

@@ -19,14 +19,20 @@
 //! without loss of precision far from the world origin. Azimuths are relative to the boresight.
 //! The free range `r_free` is tabulated over `u = tan θ` (uniform bins, finer than the configured
 //! angular bin everywhere), which avoids an `atan2` per cell in the free-space pass; a row's
-//! candidate cells come from intersecting the row with each sector (two half-planes and a disk),
-//! so the pass costs about the FOV's area, not the grid's. This is hand-written because it is the
+//! candidate cells come from intersecting the row with the wedge of each group of bins (two
+//! half-planes) and the disk of that group's largest free range, so the pass costs about the
+//! free area, not the FOV's or the grid's. Work is split in two parallel phases:
+//! A stamps each radar's footprints into its own scratch grid (one task per radar); B then
+//! writes every grid row once: fresh "no evidence" values, the radars' footprints merged in
+//! radar order, then free space. So no separate clearing pass over the grid is needed and the
+//! per-cell products are the same for any thread count. This is hand-written because it is the
 //! algorithm itself; no crate does it.
 
 use rayon::prelude::*;
 
 use crate::error::FilterError;
-use crate::filter::config::{DistanceMetric, FusionParams, IsmParams, MAX_FOV_SECTORS};
+use crate::filter::config::{DistanceMetric, FusionParams, IsmParams};
+use crate::filter::round::{ceil_i64, floor_i64};
 use crate::grid::{GridSpec, NUM_STATES};
 use crate::input::CycleInput;
 
@@ -79,8 +85,6 @@ pub struct MeasurementGrid {
     assoc_det: Vec<u32>,
     d_meas_m: Vec<f32>,
     detections: Vec<DetectionGeometry>,
-    /// Cells whose occupancy/association entries are set (for the sparse reset).
-    occ_cells: Vec<u32>,
     /// Cells whose `d_meas` is finite (for the sparse reset).
     dmeas_cells: Vec<u32>,
 }
@@ -99,7 +103,6 @@ impl MeasurementGrid {
             assoc_det: vec![NO_DETECTION; n],
             d_meas_m: vec![f32::INFINITY; n],
             detections: Vec::new(),
-            occ_cells: Vec::with_capacity(n),
             dmeas_cells: Vec::with_capacity(n),
         }
     }
@@ -176,21 +179,11 @@ impl MeasurementGrid {
         &self.detections
     }
 
+    /// Prepares a new cycle. Only `d_meas` is reset here (sparsely); the per-cell planes
+    /// (likelihood, evidence, occupancy mask, association) are rewritten row by row by the
+    /// ISM's phase B, so they need no separate clearing pass.
     fn reset(&mut self, origin_cell: [i64; 2]) {
         self.origin_cell = origin_cell;
-        let chunk = super::par::CELL_CHUNK;
-        self.lik.par_chunks_mut(chunk).for_each(|s| s.fill(1.0));
-        self.evidence
-            .par_chunks_mut(chunk)
-            .for_each(|s| s.fill(false));
-        // Sparse entries: only the cells set last cycle.
-        for &c in &self.occ_cells {
-            let c = c as usize;
-            self.occ_mask[c] = 0;
-            self.p_assoc[c] = 0.0;
-            self.assoc_det[c] = NO_DETECTION;
-        }
-        self.occ_cells.clear();
         for &c in &self.dmeas_cells {
             self.d_meas_m[c as usize] = f32::INFINITY;
         }
@@ -250,20 +243,37 @@ pub fn validate_input(input: &CycleInput) -> Result<(), FilterError> {
 }
 
 /// One radar's occupancy footprints before they are merged into the measurement grid: the
-/// smallest `d²` per cell (+∞ = untouched), its detection, and the touched cells in order.
+/// smallest `d²` per cell (+∞ = untouched), its detection, and per grid row the column span
+/// `span_lo..=span_hi` that may hold touched cells (empty when `lo > hi`; conservative: cells
+/// inside a span may still be +∞).
 #[derive(Debug, Clone)]
 struct RadarScratch {
     d2: Vec<f32>,
     det: Vec<u32>,
-    touched: Vec<u32>,
+    span_lo: Vec<u32>,
+    span_hi: Vec<u32>,
 }
 
 impl RadarScratch {
-    fn new(n: usize) -> Self {
+    fn new(n: usize, side: usize) -> Self {
         RadarScratch {
             d2: vec![f32::INFINITY; n],
             det: vec![NO_DETECTION; n],
-            touched: Vec::with_capacity(n),
+            span_lo: vec![u32::MAX; side],
+            span_hi: vec![0; side],
+        }
+    }
+
+    /// Sets last cycle's footprints back to +∞ and empties every row span.
+    fn clear(&mut self) {
+        let side = self.span_lo.len();
+        for iy in 0..side {
+            let (lo, hi) = (self.span_lo[iy] as usize, self.span_hi[iy] as usize);
+            if lo <= hi {
+                self.d2[iy * side + lo..=iy * side + hi].fill(f32::INFINITY);
+            }
+            self.span_lo[iy] = u32::MAX;
+            self.span_hi[iy] = 0;
         }
     }
 }
@@ -283,6 +293,20 @@ struct StampConsts {
     bore: [f32; 2],
 }
 
+/// One grid row of the measurement grid's per-cell outputs besides the likelihood.
+struct OccRow<'a> {
+    ev: &'a mut [bool],
+    mask: &'a mut [u32],
+    p_assoc: &'a mut [f32],
+    assoc_det: &'a mut [u32],
+}
+
+/// Columns per block of the footprint kernel ([`Ism::stamp_span`]).
+const STAMP_BLOCK: usize = 128;
+
+/// Angular groups of u-bins whose largest free range bounds the free-space pass per row.
+const FREE_GROUPS: usize = 32;
+
 /// The ISM: configuration, the FOV table, and scratch buffers (allocated once).
 #[derive(Debug, Clone)]
 pub struct Ism {
@@ -296,6 +320,12 @@ pub struct Ism {
     fov_bins: Vec<f32>,
     /// Free range per radar and u-bin (`radar·n_bins + b`).
     free_bins: Vec<f32>,
+    /// Bin ranges of the free-space groups (`[b0, b1)`, [`FREE_GROUPS`] or fewer).
+    groups: Vec<(usize, usize)>,
+    /// Per group, its u range widened by one bin on each side.
+    group_u: Vec<(f32, f32)>,
+    /// Per radar and group (`radar·groups + g`): the largest free range of the group's bins.
+    group_range: Vec<f32>,
     /// Per-radar occupancy scratch (grown to the largest radar count seen, then reused).
     scratch: Vec<RadarScratch>,
 }
@@ -319,14 +349,30 @@ impl Ism {
             })
             .collect();
         let n = spec.cells();
+        let n_groups = FREE_GROUPS.min(n_bins);
+        let groups: Vec<(usize, usize)> = (0..n_groups)
+            .map(|g| (g * n_bins / n_groups, (g + 1) * n_bins / n_groups))
+            .collect();
+        let group_u = groups
+            .iter()
+            .map(|&(b0, b1)| {
+                (
+                    -u_max + (b0 as f32 - 1.0) * du,
+                    -u_max + (b1 as f32 + 1.0) * du,
+                )
+            })
+            .collect();
         Ism {
             spec,
+            groups,
+            group_u,
+            group_range: Vec::with_capacity(n_groups * 5),
             u_max,
             inv_du: 1.0 / du,
             n_bins,
             fov_bins,
             free_bins: Vec::with_capacity(n_bins * 5),
-            scratch: (0..5).map(|_| RadarScratch::new(n)).collect(),
+            scratch: (0..5).map(|_| RadarScratch::new(n, spec.side())).collect(),
             p,
         }
     }
@@ -413,96 +459,81 @@ impl Ism {
         }
 
         // Phase A: occupancy footprints, one radar per task (each radar has its own scratch and
-        // free-range bins), then merged sequentially in radar order (deterministic products).
+        // free-range bins; merged row by row in phase B, in radar order), and beside them the
+        // distance map `d_meas` (its own buffers).
         let n_cells = self.spec.cells();
         while self.scratch.len() < n_radars {
-            self.scratch.push(RadarScratch::new(n_cells));
+            self.scratch
+                .push(RadarScratch::new(n_cells, self.spec.side()));
         }
         let mut scratch = std::mem::take(&mut self.scratch);
         let mut free_bins = std::mem::take(&mut self.free_bins);
         {
             let this = &*self;
             let dets = &out.detections;
-            scratch[..n_radars]
-                .par_iter_mut()
-                .zip(free_bins.par_chunks_mut(this.n_bins))
-                .enumerate()
-                .with_max_len(1)
-                .for_each(|(r, (sc, bins))| {
-                    let view = &input.radars[r];
-                    let (sb, cb) = (view.yaw_world_rad as f32).sin_cos();
-                    sc.touched.clear();
-                    for (j, g) in dets.iter().enumerate() {
-                        if g.view as usize != r || !g.usable {
-                            continue;
-                        }
-                        this.stamp_occupancy(sc, j as u32, g, [cb, sb]);
-                        this.block_free(bins, g);
-                    }
-                });
+            let (d_meas, d_cells) = (&mut out.d_meas_m, &mut out.dmeas_cells);
+            rayon::join(
+                || {
+                    scratch[..n_radars]
+                        .par_iter_mut()
+                        .zip(free_bins.par_chunks_mut(this.n_bins))
+                        .enumerate()
+                        .with_max_len(1)
+                        .for_each(|(r, (sc, bins))| {
+                            let view = &input.radars[r];
+                            let (sb, cb) = (view.yaw_world_rad as f32).sin_cos();
+                            sc.clear();
+                            for (j, g) in dets.iter().enumerate() {
+                                if g.view as usize != r || !g.usable {
+                                    continue;
+                                }
+                                this.stamp_occupancy(sc, j as u32, g, [cb, sb]);
+                                this.block_free(bins, g);
+                            }
+                        })
+                },
+                || this.stamp_d_meas(fusion, dets, d_meas, d_cells),
+            );
         }
-        let p_occ_max = self.p.p_occ_max;
-        let eps = self.p.epsilon_l;
-        for (r, sc) in scratch[..n_radars].iter_mut().enumerate() {
-            for &c in &sc.touched {
-                let c = c as usize;
-                let d2 = sc.d2[c];
-                let j = sc.det[c];
-                sc.d2[c] = f32::INFINITY;
-                let m = p_occ_max * (-0.5 * d2).exp();
-                if m.is_nan() || m <= 0.0 {
-                    continue;
-                }
-                let g = &out.detections[j as usize];
-                let q = self.q_dyn(g);
-                let u0 = 0.25 * (1.0 - m);
-                let l = [
-                    u0.max(eps),
-                    u0.max(eps),
-                    (u0 + m * (1.0 - q)).max(eps),
-                    (u0 + m * q).max(eps),
-                ];
-                for (k, lk) in l.iter().enumerate() {
-                    out.lik[k * n_cells + c] *= lk;
-                }
-                out.evidence[c] = true;
-                if out.occ_mask[c] == 0 {
-                    out.occ_cells.push(c as u32);
-                }
-                out.occ_mask[c] |= 1u32 << r;
-                if g.doppler_valid {
-                    let pa = m / p_occ_max;
-                    if pa > out.p_assoc[c] || (pa == out.p_assoc[c] && j < out.assoc_det[c]) {
-                        out.p_assoc[c] = pa;
-                        out.assoc_det[c] = j;
-                    }
-                }
+        self.free_bins = free_bins;
+        // Largest free range per radar and bin group (bounds phase B's candidate cells).
+        self.group_range.clear();
+        for r in 0..n_radars {
+            let bins = &self.free_bins[r * self.n_bins..(r + 1) * self.n_bins];
+            for &(b0, b1) in &self.groups {
+                let m = bins[b0..b1].iter().fold(0.0f32, |a, b| a.max(*b));
+                self.group_range.push(m);
             }
         }
-        self.scratch = scratch;
-        self.free_bins = free_bins;
-        self.stamp_d_meas(fusion, out);
 
-        // Phase B: free space, parallel over row blocks (each cell is independent).
+        // Phase B, parallel over row blocks (each cell is independent). Per row: start from
+        // "no evidence", merge the radars' occupancy footprints in radar order (the same
+        // per-cell products as a whole-grid merge), then the free space of every radar.
         let side = self.spec.side();
         let n = self.spec.cells();
         let rows_per_chunk = (super::par::CELL_CHUNK / side).max(1);
         let block = rows_per_chunk * side;
         let this = &*self;
-        let occ_mask = &out.occ_mask;
+        let scratch_r = &scratch[..n_radars];
+        let dets = &out.detections;
         let (l0, rest) = out.lik.split_at_mut(n);
         let (l1, rest) = rest.split_at_mut(n);
         let (l2, l3) = rest.split_at_mut(n);
         (
-            l0.par_chunks_mut(block),
-            l1.par_chunks_mut(block),
-            l2.par_chunks_mut(block),
-            l3.par_chunks_mut(block),
+            (
+                l0.par_chunks_mut(block),
+                l1.par_chunks_mut(block),
+                l2.par_chunks_mut(block),
+                l3.par_chunks_mut(block),
+            ),
             out.evidence.par_chunks_mut(block),
+            out.occ_mask.par_chunks_mut(block),
+            out.p_assoc.par_chunks_mut(block),
+            out.assoc_det.par_chunks_mut(block),
         )
             .into_par_iter()
             .enumerate()
-            .for_each(|(k, (a, b, c, d, ev))| {
+            .for_each(|(k, ((a, b, c, d), ev, om, pa, ad))| {
                 let iy0 = k * rows_per_chunk;
                 let rows = a.len() / side;
                 for row in 0..rows {
@@ -514,15 +545,94 @@ impl Ism {
                         &mut c[span.clone()],
                         &mut d[span.clone()],
                     ];
-                    let erow = &mut ev[span];
-                    let mrow = &occ_mask[iy * side..(iy + 1) * side];
+                    let mut rows_out = OccRow {
+                        ev: &mut ev[span.clone()],
+                        mask: &mut om[span.clone()],
+                        p_assoc: &mut pa[span.clone()],
+                        assoc_det: &mut ad[span],
+                    };
+                    for l in lrow.iter_mut() {
+                        l.fill(1.0);
+                    }
+                    rows_out.ev.fill(false);
+                    rows_out.mask.fill(0);
+                    rows_out.p_assoc.fill(0.0);
+                    rows_out.assoc_det.fill(NO_DETECTION);
+                    for (r, sc) in scratch_r.iter().enumerate() {
+                        this.merge_row(r, sc, iy, dets, &mut lrow, &mut rows_out);
+                    }
                     for (r, view) in input.radars.iter().enumerate() {
                         let s = local(view.sensor_world_m);
-                        this.free_row(r, s, view.yaw_world_rad as f32, iy, &mut lrow, erow, mrow);
+                        this.free_row(
+                            r,
+                            s,
+                            view.yaw_world_rad as f32,
+                            iy,
+                            &mut lrow,
+                            rows_out.ev,
+                            rows_out.mask,
+                        );
                     }
                 }
             });
+        self.scratch = scratch;
         Ok(())
+    }
+
+    /// Merges radar `r`'s occupancy footprints of grid row `iy` into the row's likelihood
+    /// products, evidence, occupancy mask and association (best `p_assoc`, lowest detection
+    /// index on ties).
+    fn merge_row(
+        &self,
+        r: usize,
+        sc: &RadarScratch,
+        iy: usize,
+        dets: &[DetectionGeometry],
+        lik: &mut [&mut [f32]; NUM_STATES],
+        out: &mut OccRow<'_>,
+    ) {
+        let (lo, hi) = (sc.span_lo[iy] as usize, sc.span_hi[iy] as usize);
+        if lo > hi {
+            return;
+        }
+        let side = self.spec.side();
+        let p_occ_max = self.p.p_occ_max;
+        let eps = self.p.epsilon_l;
+        let bit = 1u32 << r;
+        let d2_row = &sc.d2[iy * side..(iy + 1) * side];
+        let det_row = &sc.det[iy * side..(iy + 1) * side];
+        for ix in lo..=hi {
+            let d2 = d2_row[ix];
+            if d2 == f32::INFINITY {
+                continue;
+            }
+            let j = det_row[ix];
+            let m = p_occ_max * (-0.5 * d2).exp();
+            if m.is_nan() || m <= 0.0 {
+                continue;
+            }
+            let g = &dets[j as usize];
+            let q = self.q_dyn(g);
+            let u0 = 0.25 * (1.0 - m);
+            let l = [
+                u0.max(eps),
+                u0.max(eps),
+                (u0 + m * (1.0 - q)).max(eps),
+                (u0 + m * q).max(eps),
+            ];
+            for (lk, v) in lik.iter_mut().zip(l) {
+                lk[ix] *= v;
+            }
+            out.ev[ix] = true;
+            out.mask[ix] |= bit;
+            if g.doppler_valid {
+                let pa = m / p_occ_max;
+                if pa > out.p_assoc[ix] || (pa == out.p_assoc[ix] && j < out.assoc_det[ix]) {
+                    out.p_assoc[ix] = pa;
+                    out.assoc_det[ix] = j;
+                }
+            }
+        }
     }
 
     #[inline]
@@ -637,16 +747,110 @@ impl Ism {
                 if a_m.partial_cmp(&b_m).is_none_or(|o| o.is_gt()) {
                     continue;
                 }
-                let c0 = ((to_col(a_m).floor() as i64) - 1).max(next);
-                let c1 = ((to_col(b_m).ceil() as i64) + 1).min(ix1);
+                let c0 = (floor_i64(to_col(a_m)) - 1).max(next);
+                let c1 = (ceil_i64(to_col(b_m)) + 1).min(ix1);
                 if c0 > c1 {
                     continue;
                 }
                 next = c1 + 1;
-                for ix in c0 as usize..=c1 as usize {
-                    self.stamp_cell(sc, j, g, ix, iy, qy, &k);
+                sc.span_lo[iy] = sc.span_lo[iy].min(c0 as u32);
+                sc.span_hi[iy] = sc.span_hi[iy].max(c1 as u32);
+                self.stamp_span(sc, j, g, c0 as usize, c1 as usize, iy, qy, &k);
+            }
+        }
+    }
+
+    /// Columns `c0..=c1` of row `iy` of [`Self::stamp_occupancy`]. A branch-free first pass per
+    /// block of columns (it vectorises) computes `d²` with the Taylor `atan` and every rejection
+    /// test as a select; cells that need the library `atan` go through [`Self::stamp_cell`], the
+    /// rest get the FOV gate (if any) and the max-scatter. Per cell the same operations as
+    /// [`Self::stamp_cell`], so the same bits.
+    #[inline(always)]
+    // The negated comparisons are deliberate: they reject exactly what the early returns of
+    // `stamp_cell` reject, NaN included (a NaN passes there, so it must pass here too).
+    #[allow(
+        clippy::too_many_arguments,
+        clippy::nonminimal_bool,
+        clippy::neg_cmp_op_on_partial_ord
+    )]
+    fn stamp_span(
+        &self,
+        sc: &mut RadarScratch,
+        j: u32,
+        g: &DetectionGeometry,
+        c0: usize,
+        c1: usize,
+        iy: usize,
+        qy: f32,
+        k: &StampConsts,
+    ) {
+        let StampConsts {
+            res,
+            side,
+            r_lo2,
+            r_hi2,
+            t_max,
+            inv_sr,
+            inv_st,
+            d2_max,
+            gate,
+            bore,
+        } = *k;
+        let mut d2s = [0.0f32; STAMP_BLOCK];
+        let mut big = [false; STAMP_BLOCK];
+        let mut b0 = c0;
+        while b0 <= c1 {
+            let len = (c1 + 1 - b0).min(STAMP_BLOCK);
+            for (i, (out, big)) in d2s[..len].iter_mut().zip(&mut big[..len]).enumerate() {
+                // `ix` < 2^24, so the i32 → f32 conversion gives the same value as usize → f32.
+                let qx = ((b0 + i) as i32 as f32 + 0.5) * res - g.sensor_m[0];
+                let r2 = qx * qx + qy * qy;
+                let dot = g.dir[0] * qx + g.dir[1] * qy;
+                let cross = g.dir[0] * qy - g.dir[1] * qx;
+                let pass =
+                    !(r2 < r_lo2 || r2 > r_hi2) && !(dot <= 0.0 || cross.abs() > t_max * dot);
+                let rq = r2.sqrt();
+                let tr = (rq - g.range_m) * inv_sr;
+                let x = cross / dot;
+                let small = x.abs() < 0.25;
+                let x2 = x * x;
+                let dth = x * (1.0 - x2 * (1.0 / 3.0 - x2 * 0.2));
+                let tt = dth * inv_st;
+                let d2 = tr * tr + tt * tt;
+                *out = if pass && small && !(d2 > d2_max) {
+                    d2
+                } else {
+                    f32::INFINITY
+                };
+                *big = pass && !small;
+            }
+            for i in 0..len {
+                let ix = b0 + i;
+                if big[i] {
+                    self.stamp_cell(sc, j, g, ix, iy, qy, k);
+                    continue;
+                }
+                let d2 = d2s[i];
+                if d2 == f32::INFINITY {
+                    continue;
+                }
+                if gate {
+                    let qx = (ix as f32 + 0.5) * res - g.sensor_m[0];
+                    let rq = (qx * qx + qy * qy).sqrt();
+                    let xs = bore[0] * qx + bore[1] * qy;
+                    let ys = bore[0] * qy - bore[1] * qx;
+                    if rq > self.fov_range(xs, ys) {
+                        continue;
+                    }
+                }
+                let c = ix + side * iy;
+                let cur = sc.d2[c];
+                if cur == f32::INFINITY || d2 < cur || (d2 == cur && j < sc.det[c]) {
+                    sc.d2[c] = d2;
+                    sc.det[c] = j;
                 }
             }
+            b0 += len;
         }
     }
 
@@ -712,11 +916,7 @@ impl Ism {
                 // once per cell in `compute`); +∞ marks an untouched cell.
                 let c = ix + side * iy;
                 let cur = sc.d2[c];
-                if cur == f32::INFINITY {
-                    sc.touched.push(c as u32);
-                    sc.d2[c] = d2;
-                    sc.det[c] = j;
-                } else if d2 < cur || (d2 == cur && j < sc.det[c]) {
+                if cur == f32::INFINITY || d2 < cur || (d2 == cur && j < sc.det[c]) {
                     sc.d2[c] = d2;
                     sc.det[c] = j;
                 }
@@ -741,11 +941,18 @@ impl Ism {
         }
     }
 
-    fn stamp_d_meas(&self, fusion: &FusionParams, out: &mut MeasurementGrid) {
+    /// Fills `d_meas` around every detection (`cells` lists the cells made finite).
+    fn stamp_d_meas(
+        &self,
+        fusion: &FusionParams,
+        dets: &[DetectionGeometry],
+        d_meas: &mut [f32],
+        cells: &mut Vec<u32>,
+    ) {
         let res = self.spec.resolution_m;
         let side = self.spec.side() as i64;
         let radius = fusion.d_min_m.max(0.0);
-        for g in &out.detections {
+        for g in dets {
             let ix0 = (((g.pos_m[0] - radius) / res).floor() as i64).max(0);
             let ix1 = (((g.pos_m[0] + radius) / res).floor() as i64).min(side - 1);
             let iy0 = (((g.pos_m[1] - radius) / res).floor() as i64).max(0);
@@ -762,11 +969,11 @@ impl Ism {
                         DistanceMetric::L2 => (dx * dx + dy * dy).sqrt(),
                     };
                     let c = (ix + side * iy) as usize;
-                    if d < out.d_meas_m[c] {
-                        if out.d_meas_m[c].is_infinite() {
-                            out.dmeas_cells.push(c as u32);
+                    if d < d_meas[c] {
+                        if d_meas[c].is_infinite() {
+                            cells.push(c as u32);
                         }
-                        out.d_meas_m[c] = d;
+                        d_meas[c] = d;
                     }
                 }
             }
@@ -789,24 +996,29 @@ impl Ism {
         let side = self.spec.side();
         let (sb, cb) = yaw.sin_cos();
         let dy = (iy as f32 + 0.5) * res - s[1];
-        // Candidate column intervals, one per sector.
-        let mut iv = [(0i64, -1i64); MAX_FOV_SECTORS];
+        // Candidate column intervals, one per bin group: the group's wedge (its u range, widened
+        // by a bin) intersected with the disk of its largest free range (widened by a cell).
+        // Every cell that can pass the exact tests below lies inside one of them.
+        let n_groups = self.groups.len();
+        let ranges = &self.group_range[r * n_groups..(r + 1) * n_groups];
+        let mut iv = [(0i64, -1i64); FREE_GROUPS];
         let mut n_iv = 0;
-        for &(half, range) in &self.p.fov {
-            let t = half.tan();
-            let (mut lo, mut hi) = (f32::NEG_INFINITY, f32::INFINITY);
+        for (&range, &(u_a, u_b)) in ranges.iter().zip(&self.group_u) {
+            if range <= 0.0 {
+                continue;
+            }
+            let range = range + res;
             let disk = range * range - dy * dy;
             if disk < 0.0 {
                 continue;
             }
             let rr = disk.sqrt();
-            lo = lo.max(-rr);
-            hi = hi.min(rr);
-            // a·dx + b ≤ 0 for both boundary half-planes.
+            let (mut lo, mut hi) = (-rr, rr);
+            // a·dx + b ≤ 0 for both boundary half-planes (ys ≤ u_b·xs and ys ≥ u_a·xs).
             let mut empty = false;
             for (a, b) in [
-                (-sb - t * cb, dy * (cb - t * sb)),
-                (sb - t * cb, -dy * (cb + t * sb)),
+                (-sb - u_b * cb, dy * (cb - u_b * sb)),
+                (sb + u_a * cb, dy * (u_a * sb - cb)),
             ] {
                 if a > 0.0 {
                     hi = hi.min(-b / a);
@@ -819,8 +1031,8 @@ impl Ism {
             if empty || lo > hi {
                 continue;
             }
-            let c0 = (((s[0] + lo) / res - 0.5).floor() as i64 - 1).max(0);
-            let c1 = (((s[0] + hi) / res - 0.5).ceil() as i64 + 1).min(side as i64 - 1);
+            let c0 = (floor_i64((s[0] + lo) / res - 0.5) - 1).max(0);
+            let c1 = (ceil_i64((s[0] + hi) / res - 0.5) + 1).min(side as i64 - 1);
             if c0 <= c1 {
                 iv[n_iv] = (c0, c1);
                 n_iv += 1;

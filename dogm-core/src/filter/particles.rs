@@ -31,6 +31,7 @@ use rayon::prelude::*;
 use crate::filter::config::ParticleParams;
 use crate::filter::ism::{MeasurementGrid, NO_DETECTION};
 use crate::filter::par::{self, CELL_CHUNK, PARTICLE_CHUNK};
+use crate::filter::round::floor_i64;
 use crate::grid::GridSpec;
 
 /// `cell` value of a particle outside the grid.
@@ -111,6 +112,26 @@ impl Particles {
     }
 }
 
+/// Calls `f(i, a, b)` for every cell `c0 + i` (`i < len`) that holds particles, with its range
+/// `a..b` in the cell-sorted pool; cells are visited in increasing order. Walks the particles
+/// of the chunk instead of testing every cell, so empty cells cost nothing.
+#[inline(always)]
+fn for_each_cell_run(
+    start: &[u32],
+    cells: &[u32],
+    c0: usize,
+    len: usize,
+    mut f: impl FnMut(usize, usize, usize),
+) {
+    let (mut q, end) = (start[c0] as usize, start[c0 + len] as usize);
+    while q < end {
+        let c = cells[q] as usize;
+        let b = start[c + 1] as usize;
+        f(c - c0, q, b);
+        q = b;
+    }
+}
+
 /// Grid placement of the particle frame for one cycle.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct Placement {
@@ -160,6 +181,10 @@ pub struct ParticleFilter {
     cum: Vec<f64>,
     chunk_sums: Vec<f64>,
     chunk_sums2: Vec<f64>,
+    /// Cells whose velocity moments the last update wrote (ascending); all others are zero if
+    /// `vel_known`.
+    vel_cells: Vec<u32>,
+    vel_known: bool,
     stats: ParticleStats,
 }
 
@@ -194,6 +219,8 @@ impl ParticleFilter {
             cum: Vec::with_capacity(pool_cap),
             chunk_sums: vec![0.0; n_chunks_pool],
             chunk_sums2: vec![0.0; n_chunks_pool],
+            vel_cells: Vec::with_capacity(n),
+            vel_known: false,
             stats: ParticleStats::default(),
             p,
         }
@@ -220,6 +247,7 @@ impl ParticleFilter {
         self.pool.set_len(0);
         self.n_persistent = 0;
         self.n_born = 0;
+        self.vel_known = false;
     }
 
     /// Moves the anchor by `delta_cells` (new anchor − old anchor), shifting every position.
@@ -279,8 +307,8 @@ impl ParticleFilter {
                     }
                     w[i] *= p_s;
                     age[i] = age[i].saturating_add(1);
-                    let gx = (x[i] / res).floor() as i64 - place.cell_offset[0];
-                    let gy = (y[i] / res).floor() as i64 - place.cell_offset[1];
+                    let gx = floor_i64(x[i] / res) - place.cell_offset[0];
+                    let gy = floor_i64(y[i] / res) - place.cell_offset[1];
                     cell[i] = if gx >= 0 && gy >= 0 && gx < side && gy < side {
                         (gx + side * gy) as u32
                     } else {
@@ -344,23 +372,18 @@ impl ParticleFilter {
                     assoc[k] = src.associated[i];
                 }
             });
-        // Predicted mass per cell.
+        // Predicted mass per cell (cells without particles: 0).
         let start = &self.start;
         let w = &self.pool.weight;
+        let cells = &self.pool.cell;
         self.m_pred
             .par_chunks_mut(CELL_CHUNK)
             .enumerate()
             .for_each(|(k, m)| {
-                let c0 = k * CELL_CHUNK;
-                for (i, v) in m.iter_mut().enumerate() {
-                    let c = c0 + i;
-                    let (a, b) = (start[c] as usize, start[c + 1] as usize);
-                    *v = if a == b {
-                        0.0
-                    } else {
-                        w[a..b].iter().map(|x| f64::from(*x)).sum::<f64>() as f32
-                    };
-                }
+                m.fill(0.0);
+                for_each_cell_run(start, cells, k * CELL_CHUNK, m.len(), |i, a, b| {
+                    m[i] = w[a..b].iter().map(|x| f64::from(*x)).sum::<f64>() as f32;
+                });
             });
     }
 
@@ -401,29 +424,41 @@ impl ParticleFilter {
             .enumerate()
             .for_each(|(k, (rb, rp, pa, s_dyn, s_born))| {
                 let c0 = k * CELL_CHUNK;
-                let (mut sd, mut sb) = (0.0f64, 0.0f64);
-                for i in 0..rb.len() {
-                    let c = c0 + i;
-                    let pd = p_d[c];
+                let len = rb.len();
+                let (p_u, p_f, p_s) = (
+                    &p_all[c0..c0 + len],
+                    &p_all[n + c0..n + c0 + len],
+                    &p_all[2 * n + c0..2 * n + c0 + len],
+                );
+                let (p_d, m_pred) = (&p_d[c0..c0 + len], &m_pred[c0..c0 + len]);
+                // Per-cell values first (no loop-carried sums, so this loop vectorises) ...
+                for i in 0..len {
+                    let pd = p_d[i];
                     let m_dyn = if pd >= pp.p_keep { pd } else { 0.0 };
-                    let is_d =
-                        m_dyn > 0.0 && pd > p_all[c] && pd > p_all[n + c] && pd > p_all[2 * n + c];
-                    let mp = m_pred[c].min(1.0);
-                    let born = if is_d {
-                        let pb = pp.p_birth * (1.0 - mp);
-                        m_dyn * pb / (mp + pb)
-                    } else {
-                        0.0
-                    };
+                    let is_d = m_dyn > 0.0 && pd > p_u[i] && pd > p_f[i] && pd > p_s[i];
+                    let mp = m_pred[i].min(1.0);
+                    let pb = pp.p_birth * (1.0 - mp);
+                    let born = if is_d { m_dyn * pb / (mp + pb) } else { 0.0 };
                     rb[i] = born;
                     rp[i] = (m_dyn - born).max(0.0);
-                    pa[i] = if newly_dynamic.is_some_and(|nd| nd[c]) {
-                        0.0
-                    } else {
-                        p_assoc[c]
-                    };
-                    sd += f64::from(m_dyn);
-                    sb += f64::from(born);
+                }
+                match newly_dynamic {
+                    Some(nd) => {
+                        for i in 0..len {
+                            pa[i] = if nd[c0 + i] { 0.0 } else { p_assoc[c0 + i] };
+                        }
+                    }
+                    None => pa.copy_from_slice(&p_assoc[c0..c0 + len]),
+                }
+                // ... then the f64 sums in cell order, skipping cells that add +0 (the sums are
+                // ≥ +0, so skipping them changes no bit).
+                let (mut sd, mut sb) = (0.0f64, 0.0f64);
+                for i in 0..len {
+                    let pd = p_d[i];
+                    if pd >= pp.p_keep {
+                        sd += f64::from(pd);
+                        sb += f64::from(rb[i]);
+                    }
                 }
                 *s_dyn = sd;
                 *s_born = sb;
@@ -477,6 +512,7 @@ impl ParticleFilter {
 
         // (c) per-cell normalisers.
         let start = &self.start;
+        let cells = &self.pool.cell[..np];
         let w_hat = &self.w_hat;
         let rho_p = &self.rho_p;
         (
@@ -487,14 +523,9 @@ impl ParticleFilter {
             .enumerate()
             .for_each(|(k, (ma, mu))| {
                 let c0 = k * CELL_CHUNK;
-                for i in 0..ma.len() {
+                // Only cells with particles are written (and read, in (d)).
+                for_each_cell_run(start, cells, c0, ma.len(), |i, a, b| {
                     let c = c0 + i;
-                    let (a, b) = (start[c] as usize, start[c + 1] as usize);
-                    if a == b {
-                        ma[i] = 0.0;
-                        mu[i] = 0.0;
-                        continue;
-                    }
                     let s_hat: f64 = w_hat[a..b].iter().map(|v| f64::from(*v)).sum();
                     let mp = f64::from(m_pred[c].min(1.0));
                     let rp = f64::from(rho_p[c]);
@@ -504,7 +535,7 @@ impl ParticleFilter {
                         0.0
                     };
                     mu[i] = if mp > 0.0 { (rp / mp) as f32 } else { 0.0 };
-                }
+                });
             });
 
         // (d) persistent weights.
@@ -526,9 +557,13 @@ impl ParticleFilter {
                 });
         }
 
-        // (e) velocity moments of the persistent particles.
+        // (e) velocity moments of the persistent particles. Outside `vel_cells` (the cells that
+        // had particles last time) the outputs are already zero, so only those cells are cleared
+        // (everything, the first time).
         {
             let pool = &self.pool;
+            let prev = &self.vel_cells;
+            let prev_known = self.vel_known;
             let (vmx, vmy) = vel_mean.split_at_mut(n);
             let (cxx, rest) = vel_cov.split_at_mut(n);
             let (cyy, cxy) = rest.split_at_mut(n);
@@ -543,9 +578,23 @@ impl ParticleFilter {
                 .enumerate()
                 .for_each(|(k, (mx, my, xx, yy, xy))| {
                     let c0 = k * CELL_CHUNK;
-                    for i in 0..mx.len() {
-                        let c = c0 + i;
-                        let (a, b) = (start[c] as usize, start[c + 1] as usize);
+                    if prev_known {
+                        let p0 = prev.partition_point(|c| (*c as usize) < c0);
+                        let p1 = prev.partition_point(|c| (*c as usize) < c0 + mx.len());
+                        for &c in &prev[p0..p1] {
+                            let i = c as usize - c0;
+                            mx[i] = 0.0;
+                            my[i] = 0.0;
+                            xx[i] = 0.0;
+                            yy[i] = 0.0;
+                            xy[i] = 0.0;
+                        }
+                    } else {
+                        for o in [&mut *mx, &mut *my, &mut *xx, &mut *yy, &mut *xy] {
+                            o.fill(0.0);
+                        }
+                    }
+                    for_each_cell_run(start, &pool.cell[..np], c0, mx.len(), |i, a, b| {
                         let mut s = [0.0f64; 6];
                         for q in a..b {
                             let w = f64::from(pool.weight[q]);
@@ -564,17 +613,17 @@ impl ParticleFilter {
                             xx[i] = (s[3] / s[0] - u * u).max(0.0) as f32;
                             yy[i] = (s[4] / s[0] - v * v).max(0.0) as f32;
                             xy[i] = (s[5] / s[0] - u * v) as f32;
-                        } else {
-                            mx[i] = 0.0;
-                            my[i] = 0.0;
-                            xx[i] = 0.0;
-                            yy[i] = 0.0;
-                            xy[i] = 0.0;
                         }
-                    }
+                    });
                 });
         }
 
+        // The cells written above, for the next cycle's clearing.
+        self.vel_cells.clear();
+        for_each_cell_run(&self.start, &self.pool.cell[..np], 0, n, |c, _, _| {
+            self.vel_cells.push(c as u32);
+        });
+        self.vel_known = true;
         // (f) birth counts (sequential: one pass over the cells, deterministic).
         let v_target = if dynamic_mass > 0.0 {
             ((pp.particles_per_mass * dynamic_mass).ceil() as usize)
@@ -589,20 +638,28 @@ impl ParticleFilter {
             let scale = vb as f64 / newborn_mass;
             let mut cum = 0.0f64;
             let mut prev = 0u32;
-            for c in 0..n {
-                let rb = self.rho_b[c];
-                self.birth_first[c] = prev;
-                if rb > 0.0 {
-                    cum += f64::from(rb) * scale;
-                    let next = (cum.floor() as u32).min(vb as u32);
-                    let count = next - prev;
-                    self.birth_count[c] = count;
-                    for _ in 0..count {
-                        self.birth_cell.push(c as u32);
+            // `birth_first`/`birth_count` are only read for cells that get births (ρ_b > 0), so
+            // only those are written. Blocks whose ρ_b are all +0 (most of the grid) are skipped
+            // by an OR of the bit patterns (vectorises; any other value goes the normal way).
+            const BLOCK: usize = 64;
+            for b0 in (0..n).step_by(BLOCK) {
+                let b1 = (b0 + BLOCK).min(n);
+                if self.rho_b[b0..b1].iter().fold(0u32, |a, v| a | v.to_bits()) == 0 {
+                    continue;
+                }
+                for c in b0..b1 {
+                    let rb = self.rho_b[c];
+                    if rb > 0.0 {
+                        self.birth_first[c] = prev;
+                        cum += f64::from(rb) * scale;
+                        let next = (cum.floor() as u32).min(vb as u32);
+                        let count = next - prev;
+                        self.birth_count[c] = count;
+                        for _ in 0..count {
+                            self.birth_cell.push(c as u32);
+                        }
+                        prev = next;
                     }
-                    prev = next;
-                } else {
-                    self.birth_count[c] = 0;
                 }
             }
         }
