@@ -19,7 +19,7 @@
 //! (its conv weight gradient is a slow fallback); with the stem no 3×3 convolution runs at full
 //! resolution. The measured trade-offs are in the crate docs (README section of `lib.rs`).
 
-use burn::module::Module;
+use burn::module::{Module, Param};
 use burn::nn::pool::{MaxPool2d, MaxPool2dConfig};
 use burn::nn::{BatchNorm, Dropout, DropoutConfig};
 use burn::prelude::*;
@@ -174,6 +174,57 @@ impl DogmUNet {
         m
     }
 
+    /// Folds every BatchNorm into the convolution before it, for inference: with BN's running
+    /// statistics, `bn(conv(x)) = γ·(W∗x + b − μ)/√(σ² + ε) + β` is itself a convolution with
+    /// weight `W·γ/√(σ² + ε)` (per output channel) and bias `(b − μ)·γ/√(σ² + ε) + β`.
+    ///
+    /// The result is exactly the `norm = none` architecture (convolutions with bias, no
+    /// BatchNorm), and `arch.norm` says so: it computes the same function as the inference
+    /// model it came from (up to float rounding; tested), and a checkpoint saved from it is a
+    /// valid `norm = none` checkpoint. Call it on an inference model ([`Module::valid`]);
+    /// training the folded model trains a network without normalisation. A model without
+    /// BatchNorm is returned unchanged.
+    pub fn fold_batch_norm(self) -> Self {
+        let mut m = self;
+        if let (Some(conv), Some(bn)) = (m.stem.take(), m.stem_bn.take()) {
+            m.stem = Some(fold_conv_bn(conv, &bn));
+        }
+        let fold_dc = |d: DoubleConv| -> DoubleConv {
+            let DoubleConv {
+                conv1,
+                bn1,
+                conv2,
+                bn2,
+            } = d;
+            DoubleConv {
+                conv1: match &bn1 {
+                    Some(bn) => fold_conv_bn(conv1, bn),
+                    None => conv1,
+                },
+                bn1: None,
+                conv2: match &bn2 {
+                    Some(bn) => fold_conv_bn(conv2, bn),
+                    None => conv2,
+                },
+                bn2: None,
+            }
+        };
+        m.enc = std::mem::take(&mut m.enc)
+            .into_iter()
+            .map(fold_dc)
+            .collect();
+        m.bottleneck = fold_dc(m.bottleneck);
+        m.dec = std::mem::take(&mut m.dec)
+            .into_iter()
+            .map(|d| DecoderLevel {
+                up: d.up,
+                conv: fold_dc(d.conv),
+            })
+            .collect();
+        m.arch.norm = Norm::None;
+        m
+    }
+
     /// Class logits for a batch of stacks of any side.
     ///
     /// # Shapes
@@ -275,6 +326,24 @@ impl DogmUNet {
     ) -> Result<Vec<f32>, NetError> {
         let x = stacks_to_tensor(stacks, b, self.arch.in_channels(), side, device)?;
         tensor_to_vec(self.forward(x), "logits")
+    }
+}
+
+/// `bn(conv(x))` (BatchNorm with its running statistics) as one convolution with bias.
+fn fold_conv_bn(conv: Conv3x3, bn: &BatchNorm) -> Conv3x3 {
+    let [c_out, _, _, _] = conv.weight.dims();
+    let scale = bn.gamma.val() / bn.running_var.value().add_scalar(bn.epsilon).sqrt();
+    let shift = match &conv.bias {
+        Some(b) => b.val() - bn.running_mean.value(),
+        None => bn.running_mean.value().neg(),
+    };
+    let bias = shift * scale.clone() + bn.beta.val();
+    let weight = conv.weight.val() * scale.reshape([c_out, 1, 1, 1]);
+    Conv3x3 {
+        weight: Param::from_tensor(weight),
+        bias: Some(Param::from_tensor(bias)),
+        stride: conv.stride,
+        imp: conv.imp,
     }
 }
 
