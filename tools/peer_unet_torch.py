@@ -7,6 +7,7 @@ Two uses:
 
        tools/peer_unet_torch.py bench --mode infer --side 512 --batch 1
        tools/peer_unet_torch.py bench --mode train --side 256 --batch 4
+       tools/peer_unet_torch.py bench --mode train --side 256 --batch 1 --profile 3   # + per-op table
 
    One process per configuration: build the model, 1 warm-up iteration, N timed iterations,
    print the median (ms) and the peak RSS. Inference = forward + argmax + copy to host (eval
@@ -214,6 +215,8 @@ def bench(args):
             if i > 0:
                 times.append(dt)
         del value
+    if args.profile:
+        profile_ops(args, model, x)
     params = sum(p.numel() for p in model.parameters())
     rss_mib = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     result = {
@@ -229,6 +232,25 @@ def bench(args):
         "arch": arch,
     }
     print(json.dumps(result))
+
+
+def profile_ops(args, model, x):
+    """Per-op CPU time of `--profile` more iterations (torch.profiler), to stderr: the PyTorch
+    side of the per-op profile of `examples/net_timing.rs --mode profile`."""
+    import torch
+    import torch.nn.functional as F
+    from torch.profiler import ProfilerActivity, profile
+
+    with profile(activities=[ProfilerActivity.CPU]) as prof:
+        for _ in range(args.profile):
+            if args.mode == "infer":
+                with torch.no_grad():
+                    model(x).argmax(1).numpy()
+            else:
+                t = torch.from_numpy(targets(args.batch, args.side))
+                loss = F.cross_entropy(model(x), t, weight=torch.tensor([0.0, 1.0, 1.0, 1.0]))
+                loss.backward()
+    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=25), file=sys.stderr)
 
 
 def load(args):
@@ -270,6 +292,8 @@ def main():
     b.add_argument("--batch", type=int, default=1)
     b.add_argument("--iters", type=int, default=5)
     b.add_argument("--threads", type=int, default=2)
+    b.add_argument("--profile", type=int, default=0, metavar="N",
+                   help="after timing, profile N more iterations per op (torch.profiler, to stderr)")
     for key, typ in (("history_len", int), ("base_width", int), ("depth", int), ("max_width", int), ("stem", str), ("norm", str)):
         b.add_argument("--" + key.replace("_", "-"), dest=key, type=typ)
     ld = sub.add_parser("load")

@@ -2,8 +2,8 @@
 //! - stem: none (plain U-Net, first level at full resolution) | space_to_depth | strided_conv;
 //! - convolution implementation while training: burn's native conv (slow weight-gradient
 //!   fallback) | im2col + gemm;
-//! - BatchNorm folding for inference: bounded by the cost of BatchNorm itself, i.e. the
-//!   difference between `norm = batch` and `norm = none` inference;
+//! - BatchNorm folding for inference (`DogmUNet::fold_batch_norm`): `bn` against `bn_folded`,
+//!   with `norm = none` (`no_bn`, the same structure as the folded net) for reference;
 //! - training on crops: a 256² step against a full 512² step;
 //! - phase split of the default 256²×4 step: forward + loss, + backward, + Adam.
 //!
@@ -81,16 +81,28 @@ fn inference_levers(c: &mut criterion::Criterion) {
     let mut g = c.benchmark_group("lever_infer");
     for stem in [Stem::None, Stem::SpaceToDepth] {
         for imp in [ConvImpl::Native, ConvImpl::Gemm] {
-            for norm in [Norm::Batch, Norm::None] {
+            for (norm, fold) in [
+                (Norm::Batch, false),
+                (Norm::Batch, true),
+                (Norm::None, false),
+            ] {
                 let a = arch(stem, imp, norm);
-                let norm_name = if norm == Norm::Batch { "bn" } else { "no_bn" };
+                let norm_name = match (norm, fold) {
+                    (Norm::Batch, false) => "bn",
+                    (Norm::Batch, true) => "bn_folded",
+                    _ => "no_bn",
+                };
                 let id = format!("{}/{}/{norm_name}/{side}", stem_name(stem), imp_name(imp));
                 g.bench_function(BenchmarkId::from_parameter(id), |bch| {
                     dev.seed(1);
                     let Ok(model) = DogmUNet::new(&a, &dev) else {
                         panic!("model")
                     };
-                    let model = model.valid();
+                    let model = if fold {
+                        model.valid().fold_batch_norm()
+                    } else {
+                        model.valid()
+                    };
                     let input = common::stacks(&a, 1, side);
                     bch.iter(|| {
                         let Ok(x) = stacks_to_tensor(&input, 1, a.in_channels(), side, &dev) else {
