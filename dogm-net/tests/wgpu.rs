@@ -2,8 +2,9 @@
 //! network and weights run on burn's wgpu backend (WGSL shaders; on a CPU-only machine the
 //! Vulkan adapter is Mesa's lavapipe, `apt-get install -y mesa-vulkan-drivers`) and on flex,
 //! and the logits agree within 1e-4 · max(1, max |logit|) (float reassociation in the GPU
-//! kernels; measured max |diff| is reported by the test). The grid is tiny (40², padded to 48²
-//! inside the net) because lavapipe compiles every kernel on first use.
+//! kernels; the test prints the measured max |diff|: 6.7e-6 at max |logit| 10.4 on lavapipe,
+//! Mesa 22.3, 2026-12-15, i.e. 155× inside the tolerance). The grid is tiny (40², padded to 48²
+//! inside the net) because lavapipe compiles every kernel on first use (about 50 s cold).
 //!
 //! Run: `cargo test -p dogm-net --features wgpu --test wgpu -- --nocapture`.
 
