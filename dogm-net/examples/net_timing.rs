@@ -34,6 +34,11 @@ use dogm_net::model::stacks_to_tensor;
 use dogm_net::{ArchConfig, Batch, ClassWeights, ConvImpl, DeviceChoice, DogmUNet, Norm, Stem};
 use dogm_net::{TrainState, model::tensor_to_vec};
 
+/// The benches' deterministic inputs (the same stacks the PyTorch peer builds).
+#[path = "../benches/common/mod.rs"]
+mod common;
+use common::stacks;
+
 #[derive(Debug, Clone, Copy, ValueEnum)]
 enum Mode {
     Infer,
@@ -112,24 +117,6 @@ fn arch(args: &Args) -> ArchConfig {
         a.norm = Norm::None;
     }
     a
-}
-
-/// The bench input of `benches/common/mod.rs` (and of the PyTorch peer).
-fn stacks(arch: &ArchConfig, b: usize, side: usize) -> Vec<f32> {
-    let n = side * side;
-    let c = arch.in_channels();
-    let mut v = vec![0.0f32; b * c * n];
-    for s in 0..b {
-        for m in 0..arch.history_len {
-            for cell in 0..n {
-                let state = (cell * 7 + cell / side * 3 + s + m) % 11 % 4;
-                for ch in 0..4 {
-                    v[(s * c + 4 * m + ch) * n + cell] = if ch == state { 0.85 } else { 0.05 };
-                }
-            }
-        }
-    }
-    v
 }
 
 fn targets(b: usize, side: usize) -> Vec<u8> {

@@ -430,59 +430,18 @@ impl Dogm {
             h2.par_chunks_mut(CELL_CHUNK),
             h3[..n].par_chunks_mut(CELL_CHUNK),
         );
-        if let Some(delta) = shift {
-            let spec = self.spec;
-            let src = &self.map.planes;
-            let (p0, rest) = self.scratch.split_at_mut(n);
-            let (p1, rest) = rest.split_at_mut(n);
-            let (p2, p3) = rest.split_at_mut(n);
-            (
-                (
-                    p0.par_chunks_mut(CELL_CHUNK),
-                    p1.par_chunks_mut(CELL_CHUNK),
-                    p2.par_chunks_mut(CELL_CHUNK),
-                    p3[..n].par_chunks_mut(CELL_CHUNK),
-                ),
-                (
-                    l0.par_chunks(CELL_CHUNK),
-                    l1.par_chunks(CELL_CHUNK),
-                    l2.par_chunks(CELL_CHUNK),
-                    l3[..n].par_chunks(CELL_CHUNK),
-                ),
-                m_pred.par_chunks(CELL_CHUNK),
-                hist,
-            )
-                .into_par_iter()
-                .enumerate()
-                .for_each(
-                    |(k, ((a, bb, c, d), (la, lb, lc, ld), m, (ha, hb, hc, hd)))| {
-                        let c0 = k * CELL_CHUNK;
-                        for (s, out) in [&mut *a, &mut *bb, &mut *c, &mut *d]
-                            .into_iter()
-                            .enumerate()
-                        {
-                            shift_cells(&spec, &src[s * n..(s + 1) * n], out, c0, delta, prior[s]);
-                        }
-                        predict_update(
-                            [a, bb, c, d],
-                            [la, lb, lc, ld],
-                            m,
-                            &tm,
-                            kappa,
-                            p_min,
-                            p_max,
-                            prior,
-                        );
-                        ha.copy_from_slice(a);
-                        hb.copy_from_slice(bb);
-                        hc.copy_from_slice(c);
-                        hd.copy_from_slice(d);
-                    },
-                );
-            std::mem::swap(&mut self.map.planes, &mut self.scratch);
-            return;
-        }
-        let (p0, rest) = self.map.planes.split_at_mut(n);
+        // One pass for both cases: with a shift the chunk is first filled from the old planes
+        // (into the scratch planes, which then become the map), without one it is updated in
+        // place. The branch is per chunk, not per cell.
+        let spec = self.spec;
+        let (out, src) = match shift {
+            Some(delta) => (
+                self.scratch.as_mut_slice(),
+                Some((self.map.planes.as_slice(), delta)),
+            ),
+            None => (self.map.planes.as_mut_slice(), None),
+        };
+        let (p0, rest) = out.split_at_mut(n);
         let (p1, rest) = rest.split_at_mut(n);
         let (p2, p3) = rest.split_at_mut(n);
         (
@@ -502,22 +461,37 @@ impl Dogm {
             hist,
         )
             .into_par_iter()
-            .for_each(|((a, bb, c, d), (la, lb, lc, ld), m, (ha, hb, hc, hd))| {
-                predict_update(
-                    [&mut *a, &mut *bb, &mut *c, &mut *d],
-                    [la, lb, lc, ld],
-                    m,
-                    &tm,
-                    kappa,
-                    p_min,
-                    p_max,
-                    prior,
-                );
-                ha.copy_from_slice(a);
-                hb.copy_from_slice(bb);
-                hc.copy_from_slice(c);
-                hd.copy_from_slice(d);
-            });
+            .enumerate()
+            .for_each(
+                |(k, ((a, bb, c, d), (la, lb, lc, ld), m, (ha, hb, hc, hd)))| {
+                    if let Some((src, delta)) = src {
+                        let c0 = k * CELL_CHUNK;
+                        for (s, out) in [&mut *a, &mut *bb, &mut *c, &mut *d]
+                            .into_iter()
+                            .enumerate()
+                        {
+                            shift_cells(&spec, &src[s * n..(s + 1) * n], out, c0, delta, prior[s]);
+                        }
+                    }
+                    predict_update(
+                        [&mut *a, &mut *bb, &mut *c, &mut *d],
+                        [la, lb, lc, ld],
+                        m,
+                        &tm,
+                        kappa,
+                        p_min,
+                        p_max,
+                        prior,
+                    );
+                    ha.copy_from_slice(a);
+                    hb.copy_from_slice(bb);
+                    hc.copy_from_slice(c);
+                    hd.copy_from_slice(d);
+                },
+            );
+        if shift.is_some() {
+            std::mem::swap(&mut self.map.planes, &mut self.scratch);
+        }
     }
 
     fn correct(&mut self, corrector: &mut dyn Corrector) -> Result<(), FilterError> {
