@@ -2,8 +2,9 @@
 //! (forward, weighted CE, backward, Adam) at 256² for B = 1 and 4, K = 4, default architecture,
 //! on every CPU backend compiled in (`flex`; `ndarray` with `--features ndarray`).
 //!
-//! Inference = forward + argmax + copy to host (what the corrector pays per cycle, minus the
-//! softmax). Train step = `TrainState::step` (reads the loss value back, so it is synchronous).
+//! Inference = forward + argmax + copy to host of the network as `NetCorrector` runs it
+//! (inference mode, BatchNorm folded into the convolutions): what the corrector pays per cycle,
+//! minus the softmax. Train step = `TrainState::step` (reads the loss value back, so it is synchronous).
 //!
 //! Criterion needs at least 10 samples per benchmark. An ndarray training step takes 15–60 s
 //! (256², B = 1 / 4), so the ndarray training benches run only with
@@ -37,7 +38,7 @@ fn inference(c: &mut criterion::Criterion) {
             g.bench_with_input(BenchmarkId::from_parameter(side), &side, |bch, &side| {
                 dev.seed(1);
                 let model = match DogmUNet::new(&arch, &dev) {
-                    Ok(m) => m.valid(),
+                    Ok(m) => m.valid().fold_batch_norm(),
                     Err(e) => panic!("model: {e}"),
                 };
                 let input = common::stacks(&arch, 1, side);

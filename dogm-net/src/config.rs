@@ -108,7 +108,10 @@ pub enum Norm {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum ConvImpl {
-    /// `Hybrid` while gradients are recorded (autodiff input), `Native` otherwise (inference).
+    /// `Native` in training and inference: on the default network (space-to-depth stem, so no
+    /// few-channel full-resolution layer) a flex training step with native convolutions measured
+    /// 1–13 % faster than `Hybrid`, with less than half the peak memory
+    /// (`docs/measurements/2026-12-15-net.md`).
     Auto,
     /// burn's `conv2d` / `conv_transpose2d` always.
     Native,

@@ -31,10 +31,9 @@ fn he_init() -> Initializer {
     }
 }
 
-/// The implementation to run for input `x`.
-fn resolve(imp: ConvImpl, x: &Tensor<4>) -> ConvImpl {
+/// The implementation to run (`Auto` → `Native`, see [`ConvImpl::Auto`]).
+fn resolve(imp: ConvImpl) -> ConvImpl {
     match imp {
-        ConvImpl::Auto if x.is_autodiff() => ConvImpl::Hybrid,
         ConvImpl::Auto => ConvImpl::Native,
         other => other,
     }
@@ -42,8 +41,8 @@ fn resolve(imp: ConvImpl, x: &Tensor<4>) -> ConvImpl {
 
 /// Whether `imp` selects the matmul path of a 1×1 or up-convolution (which need no im2col:
 /// `Hybrid` and `Gemm` both take it).
-fn use_gemm(imp: ConvImpl, x: &Tensor<4>) -> bool {
-    matches!(resolve(imp, x), ConvImpl::Gemm | ConvImpl::Hybrid)
+fn use_gemm(imp: ConvImpl) -> bool {
+    matches!(resolve(imp), ConvImpl::Gemm | ConvImpl::Hybrid)
 }
 
 /// A 3×3 convolution, padding 1, stride 1 or 2, optional bias.
@@ -94,7 +93,7 @@ impl Conv3x3 {
                 ConvOptions::new([self.stride; 2], [1, 1], [1, 1], 1),
             )
         };
-        match resolve(self.imp, &x) {
+        match resolve(self.imp) {
             ConvImpl::Gemm => conv3x3_gemm(x, self.weight.val(), bias, self.stride),
             ConvImpl::Hybrid => {
                 // Value: exactly the native convolution (the second term is W − W = 0 times
@@ -182,7 +181,7 @@ impl Pointwise {
     /// # Shapes
     /// `[B, c_in, H, W] → [B, c_out, H, W]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        if use_gemm(self.imp, &x) {
+        if use_gemm(self.imp) {
             let [b, c, h, w] = x.dims();
             let [c_out, _, _, _] = self.weight.dims();
             let out = self
@@ -228,7 +227,7 @@ impl UpConv2x2 {
     /// # Shapes
     /// `[B, c_in, H, W] → [B, c_out, 2H, 2W]`; `out[b, o, 2y+i, 2x+j] = Σ_c W[c, o, i, j]·x[b, c, y, x] + bias[o]`.
     pub fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        if use_gemm(self.imp, &x) {
+        if use_gemm(self.imp) {
             let [b, c, h, w] = x.dims();
             let [_, c_out, _, _] = self.weight.dims();
             // [c_in, c_out·4] → [c_out·4, c_in]; rows ordered (o, i, j) = pixel_shuffle order.

@@ -45,4 +45,4 @@ pub use device::DeviceChoice;
 pub use error::{CheckpointError, DeviceError, NetError};
 pub use loss::{ClassWeights, LabelCounts};
 pub use model::DogmUNet;
-pub use train::{Batch, CropSampler, Sample, TrainState, train_step};
+pub use train::{Augment, Augmenter, Batch, CropSampler, Sample, TrainState, train_step};

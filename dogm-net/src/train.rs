@@ -9,11 +9,19 @@
 //! network is fully convolutional, so the trainer may train on random `crop_side²` windows and
 //! infer on the full grid ([`CropSampler`]). Crops are drawn from a seeded PCG stream, so a run
 //! is reproducible.
+//!
+//! Augmentation ([`Augmenter`]): every input channel is a per-cell probability (a scalar field in
+//! the ego frame; no vector components to rotate), so mirroring the grid — together with its
+//! target — gives another physically possible scene: traffic on the other side (left/right
+//! mirror) or the ego driving the other way (front/back mirror). [`Augment::Dihedral`] adds the
+//! transposition (all 8 symmetries of the square). The DOGM itself is not symmetric (five radars
+//! in a fixed layout), which is why the mode is a choice [D] and not always on.
 
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use rand::{Rng, SeedableRng};
 use rand_pcg::Pcg64Mcg;
+use serde::{Deserialize, Serialize};
 
 use crate::config::ArchConfig;
 use crate::error::NetError;
@@ -187,6 +195,103 @@ impl CropSampler {
     }
 }
 
+/// Which symmetries of the square grid [`Augmenter`] draws from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Augment {
+    /// No augmentation.
+    #[default]
+    None,
+    /// Identity, left/right mirror, front/back mirror, both (a 180° turn): 4 transforms.
+    Flips,
+    /// The 8 symmetries of the square (the flips, each with and without a transposition).
+    Dihedral,
+}
+
+impl Augment {
+    /// How many transforms the mode draws from (uniformly).
+    pub fn num_transforms(self) -> u8 {
+        match self {
+            Augment::None => 1,
+            Augment::Flips => 4,
+            Augment::Dihedral => 8,
+        }
+    }
+}
+
+/// Source cell `(y, x)` of output cell `(y, x)` under transform `t` (bit 0: flip rows, bit 1:
+/// flip columns, bit 2: transpose first). Every `t` is a bijection of the `side²` cells.
+fn dihedral_source(t: u8, y: usize, x: usize, side: usize) -> (usize, usize) {
+    let (a, b) = if t & 4 != 0 { (x, y) } else { (y, x) };
+    let sy = if t & 1 != 0 { side - 1 - a } else { a };
+    let sx = if t & 2 != 0 { side - 1 - b } else { b };
+    (sy, sx)
+}
+
+/// Seeded random symmetries applied in place to host batches (one transform per sample, the
+/// same for its input channels and its target).
+#[derive(Debug, Clone)]
+pub struct Augmenter {
+    rng: Pcg64Mcg,
+    mode: Augment,
+    plane_f32: Vec<f32>,
+    plane_u8: Vec<u8>,
+}
+
+impl Augmenter {
+    /// An augmenter with its own PCG stream.
+    pub fn new(mode: Augment, seed: u64) -> Self {
+        Augmenter {
+            rng: Pcg64Mcg::seed_from_u64(seed),
+            mode,
+            plane_f32: Vec::new(),
+            plane_u8: Vec::new(),
+        }
+    }
+
+    /// The mode.
+    pub fn mode(&self) -> Augment {
+        self.mode
+    }
+
+    /// Transforms every sample of `batch` by a transform drawn for it; returns the transforms.
+    pub fn apply(&mut self, batch: &mut Batch) -> Vec<u8> {
+        let n = self.mode.num_transforms();
+        let (side, plane) = (batch.side, batch.side * batch.side);
+        let mut drawn = Vec::with_capacity(batch.b);
+        for i in 0..batch.b {
+            let t = if n > 1 {
+                self.rng.random_range(0..n)
+            } else {
+                0
+            };
+            drawn.push(t);
+            if t == 0 {
+                continue;
+            }
+            let stack =
+                &mut batch.inputs[i * batch.channels * plane..(i + 1) * batch.channels * plane];
+            for ch in stack.chunks_exact_mut(plane) {
+                transform_plane(ch, &mut self.plane_f32, t, side);
+            }
+            let target = &mut batch.targets[i * plane..(i + 1) * plane];
+            transform_plane(target, &mut self.plane_u8, t, side);
+        }
+        drawn
+    }
+}
+
+fn transform_plane<T: Copy>(plane: &mut [T], scratch: &mut Vec<T>, t: u8, side: usize) {
+    scratch.clear();
+    scratch.extend_from_slice(plane);
+    for y in 0..side {
+        for x in 0..side {
+            let (sy, sx) = dihedral_source(t, y, x, side);
+            plane[y * side + x] = scratch[sy * side + sx];
+        }
+    }
+}
+
 /// One optimisation step: forward, weighted CE, backward, Adam. Returns the updated model and the
 /// loss before the update. `model` and `device` must be on the same autodiff device.
 pub fn train_step(
@@ -306,6 +411,74 @@ impl TrainState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn dihedral_transforms_are_distinct_bijections() {
+        let side = 5;
+        let mut images = Vec::new();
+        for t in 0..8u8 {
+            let mut seen = vec![false; side * side];
+            let mut image = Vec::new();
+            for y in 0..side {
+                for x in 0..side {
+                    let (sy, sx) = dihedral_source(t, y, x, side);
+                    assert!(
+                        !seen[sy * side + sx],
+                        "t = {t} maps two cells onto ({sy}, {sx})"
+                    );
+                    seen[sy * side + sx] = true;
+                    image.push((sy, sx));
+                }
+            }
+            images.push(image);
+        }
+        for a in 0..8 {
+            for b in a + 1..8 {
+                assert_ne!(images[a], images[b], "transforms {a} and {b} coincide");
+            }
+        }
+        // t = 1 flips rows: output (0, 2) comes from (4, 2).
+        assert_eq!(dihedral_source(1, 0, 2, side), (4, 2));
+        // t = 4 transposes: output (1, 3) comes from (3, 1).
+        assert_eq!(dihedral_source(4, 1, 3, side), (3, 1));
+    }
+
+    #[test]
+    fn augmentation_moves_inputs_and_targets_together() -> Result<(), NetError> {
+        let (b, ch, side) = (6, 3, 4);
+        let plane = side * side;
+        // Every channel and the target carry the same cell id, so they must stay equal.
+        let inputs: Vec<f32> = (0..b * ch * plane).map(|i| (i % plane) as f32).collect();
+        let targets: Vec<u8> = (0..b * plane).map(|i| (i % plane) as u8).collect();
+        let mut batch = Batch::new(inputs, targets, b, ch, side)?;
+        let mut aug = Augmenter::new(Augment::Dihedral, 3);
+        let drawn = aug.apply(&mut batch);
+        assert_eq!(drawn.len(), b);
+        assert!(drawn.iter().any(|&t| t != 0), "{drawn:?}");
+        for (i, &t) in drawn.iter().enumerate() {
+            for c in 0..ch {
+                for y in 0..side {
+                    for x in 0..side {
+                        let (sy, sx) = dihedral_source(t, y, x, side);
+                        let v = batch.inputs[(i * ch + c) * plane + y * side + x];
+                        assert_eq!(v, (sy * side + sx) as f32);
+                        assert_eq!(f32::from(batch.targets[i * plane + y * side + x]), v);
+                    }
+                }
+            }
+        }
+        // Same seed, same transforms; `None` leaves the batch alone.
+        let mut again = Augmenter::new(Augment::Dihedral, 3);
+        let mut copy = batch.clone();
+        assert_eq!(again.apply(&mut copy), drawn);
+        let before = batch.clone();
+        assert_eq!(
+            Augmenter::new(Augment::None, 3).apply(&mut batch),
+            vec![0; b]
+        );
+        assert_eq!(batch, before);
+        Ok(())
+    }
 
     #[test]
     fn crops_are_consistent_and_seeded() -> Result<(), NetError> {

@@ -8,6 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use dogm_core::error::ConfigError;
+use dogm_net::Augment;
 
 /// Training configuration (`[train]`). Every field has a default; unknown keys are rejected.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -27,9 +28,13 @@ pub struct TrainConfig {
     pub max_samples_per_stage: usize,
     /// Side of the square random crops used for training (cells); 0 = the full grid. Default 0.
     pub crop_cells: usize,
-    /// Also take samples at non-keyframe cycles with interpolated boxes (denser supervision).
-    /// Default false. Not implemented yet: `true` is rejected by [`TrainConfig::validate`].
+    /// Also take samples between keyframes, labelled with boxes interpolated to the cycle's
+    /// reference sweep (the devkit's `get_boxes`, spec nuscenes.md §4): denser supervision.
+    /// Default false (keyframes only, the paper's labels).
     pub dense_supervision: bool,
+    /// With `dense_supervision`: a sample at every `dense_stride_cycles`-th cycle of a segment
+    /// (counted from its first cycle; keyframes are always taken). Default 1 (every cycle).
+    pub dense_stride_cycles: usize,
     /// Master seed: data order, crops, network init and the DOGM's particle RNG. Default 7.
     pub seed: u64,
     /// burn device: `flex` (CPU default), `ndarray`, `wgpu` (the latter two need cargo features).
@@ -42,6 +47,9 @@ pub struct TrainConfig {
     pub out_dir: String,
     /// Validate on at most this many val scenes per stage (0 = all). Default 0.
     pub max_val_scenes: usize,
+    /// Random symmetries of the training samples: `none`, `flips` (left/right and front/back
+    /// mirrors) or `dihedral` (also transposed); see `dogm_net::train`. Default `none`.
+    pub augment: Augment,
 }
 
 impl Default for TrainConfig {
@@ -55,12 +63,14 @@ impl Default for TrainConfig {
             max_samples_per_stage: 0,
             crop_cells: 0,
             dense_supervision: false,
+            dense_stride_cycles: 1,
             seed: 7,
             device: "flex".to_owned(),
             train_split: "train".to_owned(),
             val_split: "val".to_owned(),
             out_dir: "runs/quick".to_owned(),
             max_val_scenes: 0,
+            augment: Augment::None,
         }
     }
 }
@@ -112,11 +122,8 @@ impl TrainConfig {
         if !(0.0..=1.0).contains(&self.replay_keep) {
             return Err(invalid("replay_keep", "must lie in 0..=1"));
         }
-        if self.dense_supervision {
-            return Err(invalid(
-                "dense_supervision",
-                "samples at non-keyframe cycles (interpolated boxes) are not implemented yet; set it to false",
-            ));
+        if self.dense_stride_cycles == 0 {
+            return Err(invalid("dense_stride_cycles", "must be at least 1"));
         }
         if self.out_dir.is_empty() {
             return Err(invalid("out_dir", "must not be empty"));

@@ -6,7 +6,8 @@
 //!    ([`crate::segments::segment_ranges`]);
 //! 2. the DOGM restarts from the prior at each segment start and runs every cycle of the segment,
 //!    with the corrector (the stage k−1 network + Table I fusion) when one is given;
-//! 3. at each keyframe cycle the sample input is exactly what the corrector sees: the `K` newest
+//! 3. at each keyframe cycle (and, with dense supervision, at every `dense_stride`-th cycle in
+//!    between, labelled with interpolated boxes) the sample input is exactly what the corrector sees: the `K` newest
 //!    maps aligned into the current ego view (the engine's own corrector stack when a corrector
 //!    ran, else the same stack built from the engine's history); the target is the labeler's
 //!    correction of the current (pre-fusion) map — the stack's first four channels — with the
@@ -18,7 +19,7 @@
 use std::collections::HashMap;
 
 use dogm_core::corrector::Corrector;
-use dogm_core::dataset::{CycleConfig, NuScenes, scene_cycles, scene_keyframes};
+use dogm_core::dataset::{CycleConfig, NuScenes, boxes_at, scene_cycles, scene_keyframes};
 use dogm_core::filter::{Dogm, DogmParams};
 use dogm_core::grid::{CellState, GridFrame, GridSpec, NUM_STATES, argmax_state};
 use labeler::Labeler;
@@ -46,6 +47,8 @@ pub struct GenContext<'a> {
     pub history_len: usize,
     /// Master seed.
     pub seed: u64,
+    /// Samples between keyframes: every this many cycles of a segment (`None`: keyframes only).
+    pub dense_stride: Option<usize>,
 }
 
 /// 64-bit FNV-1a (seeding only: stable across runs and platforms).
@@ -113,7 +116,7 @@ pub fn scene_samples(
     {
         dogm.reset();
         let mut rng = rand_pcg::Pcg64::seed_from_u64(segment_seed(ctx.seed, stage, scene, seg_idx));
-        for cycle in &cycles[range] {
+        for (i_in_segment, cycle) in cycles[range].iter().enumerate() {
             let c: Option<&mut dyn Corrector> = match &mut corrector {
                 Some(c) => Some(&mut **c),
                 None => None,
@@ -126,11 +129,18 @@ pub fn scene_samples(
                     source,
                 })?;
             on_cycle();
-            let Some(token) = &cycle.keyframe_sample_token else {
-                continue;
-            };
-            let Some(&kf) = by_token.get(token.as_str()) else {
-                continue;
+            let keyframe = cycle
+                .keyframe_sample_token
+                .as_ref()
+                .and_then(|token| by_token.get(token.as_str()));
+            let interpolated;
+            let annotations = match (keyframe, ctx.dense_stride) {
+                (Some(&kf), _) => &keyframes[kf].annotations,
+                (None, Some(stride)) if i_in_segment % stride.max(1) == 0 => {
+                    interpolated = boxes_at(ctx.db, &cycle.sample_data_token)?;
+                    &interpolated
+                }
+                _ => continue,
             };
             let stack = match (ran_corrector, dogm.corrector_stack()) {
                 (true, Some(s)) => s.to_vec(),
@@ -144,8 +154,7 @@ pub fn scene_samples(
             }
             let frame = GridFrame::Ego { pose: cycle.ego };
             let labels = current_labels(&stack, cells);
-            let boxes: Vec<_> = keyframes[kf]
-                .annotations
+            let boxes: Vec<_> = annotations
                 .iter()
                 .map(|a| annotation_box(a).footprint.world_to_grid_frame(&frame))
                 .collect();

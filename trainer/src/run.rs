@@ -23,8 +23,9 @@ use dogm_core::dataset::{DatasetConfig, NuScenes, split_scenes};
 use dogm_core::filter::{DogmConfig, DogmParams};
 use dogm_core::grid::GridSpec;
 use dogm_net::{
-    Batch, CheckpointMetadata, ClassWeights, CropSampler, DeviceChoice, DogmUNet, LabelCounts,
-    NetConfig, NetCorrector, Sample as NetSample, TrainState, load_checkpoint, save_checkpoint,
+    Augmenter, Batch, CheckpointMetadata, ClassWeights, CropSampler, DeviceChoice, DogmUNet,
+    LabelCounts, NetConfig, NetCorrector, Sample as NetSample, TrainState, load_checkpoint,
+    save_checkpoint,
 };
 use evaluator::runner::{RunSettings, evaluate_dataset};
 use evaluator::{EvalConfig, EvalSetup, Method};
@@ -305,6 +306,10 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
         labeler: &labeler,
         history_len: k,
         seed: setup.train.seed,
+        dense_stride: setup
+            .train
+            .dense_supervision
+            .then_some(setup.train.dense_stride_cycles),
     };
     let done = progress.stages.len();
     let mut log = crate::log::MetricsLog::open(&out_dir, done)?;
@@ -406,6 +411,7 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
             },
             mix(setup.train.seed, stage, 3),
         );
+        let mut augmenter = Augmenter::new(setup.train.augment, mix(setup.train.seed, stage, 4));
         let mut last_loss = f64::NAN;
         for epoch in 1..=setup.train.epochs_per_stage {
             let t_epoch = Instant::now();
@@ -428,11 +434,12 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
                         }
                     })
                     .collect();
-                let batch: Batch = if crops.crop_side >= side {
+                let mut batch: Batch = if crops.crop_side >= side {
                     Batch::from_samples(&views, channels, side)?
                 } else {
                     crops.batch(&views, channels, side)?
                 };
+                augmenter.apply(&mut batch);
                 let loss = match state.step(&batch, setup.train.learning_rate) {
                     Ok(l) => l,
                     // A crop of only unknown cells has nothing to learn from: skip it.
