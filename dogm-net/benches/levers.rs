@@ -2,6 +2,8 @@
 //! - stem: none (plain U-Net, first level at full resolution) | space_to_depth | strided_conv;
 //! - convolution implementation while training: burn's native conv (slow weight-gradient
 //!   fallback) | im2col + gemm;
+//! - convolution implementation for inference: native | gemm | hybrid (native 3×3, matmul for
+//!   the 1×1 and 2×2 up-convolutions);
 //! - BatchNorm folding for inference (`DogmUNet::fold_batch_norm`): `bn` against `bn_folded`,
 //!   with `norm = none` (`no_bn`, the same structure as the folded net) for reference;
 //! - training on crops: a 256² step against a full 512² step;
@@ -80,7 +82,7 @@ fn inference_levers(c: &mut criterion::Criterion) {
     let side = 512;
     let mut g = c.benchmark_group("lever_infer");
     for stem in [Stem::None, Stem::SpaceToDepth] {
-        for imp in [ConvImpl::Native, ConvImpl::Gemm] {
+        for imp in [ConvImpl::Native, ConvImpl::Gemm, ConvImpl::Hybrid] {
             for (norm, fold) in [
                 (Norm::Batch, false),
                 (Norm::Batch, true),
