@@ -318,10 +318,26 @@ impl DogMap {
 
     /// Hard labels of every cell (argmax), as channel indices `0..4`.
     pub fn argmax_states(&self) -> Vec<u8> {
-        (0..self.spec.cells())
-            .map(|c| self.state(c) as u8)
-            .collect()
+        argmax_planes(&self.planes, self.spec.cells())
     }
+}
+
+/// Per-cell argmax states of channel-major planes (`planes[s · cells + c]`, the layout of
+/// [`DogMap::planes`], of a corrector's output and of the first map of a history stack), as
+/// `u8` state indices. Only the first `4 · cells` values are read.
+pub fn argmax_planes(planes: &[f32], cells: usize) -> Vec<u8> {
+    let mut out = Vec::with_capacity(cells);
+    argmax_planes_into(planes, cells, &mut out);
+    out
+}
+
+/// [`argmax_planes`] into a reused buffer (cleared first).
+pub fn argmax_planes_into(planes: &[f32], cells: usize, out: &mut Vec<u8>) {
+    out.clear();
+    out.extend((0..cells).map(|c| {
+        let p: [f32; NUM_STATES] = std::array::from_fn(|s| planes[s * cells + c]);
+        argmax_state(p) as u8
+    }));
 }
 
 /// Argmax of a 4-vector; ties resolve to the lower channel index.
@@ -339,6 +355,16 @@ pub fn argmax_state(p: [f32; NUM_STATES]) -> CellState {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn argmax_planes_reads_channel_major_planes() {
+        // 2 cells: (free, dynamic); a tie in cell 1 of the trailing map is ignored.
+        let planes = [0.1, 0.1, 0.7, 0.1, 0.1, 0.1, 0.1, 0.7, 9.0, 9.0];
+        assert_eq!(argmax_planes(&planes, 2), vec![1, 3]);
+        let mut buf = vec![7u8; 5];
+        argmax_planes_into(&planes[..8], 2, &mut buf);
+        assert_eq!(buf, vec![1, 3]);
+    }
 
     #[test]
     fn paper_grid_is_500_cells() -> Result<(), GridError> {

@@ -15,7 +15,9 @@
 //! target — gives another physically possible scene: traffic on the other side (left/right
 //! mirror) or the ego driving the other way (front/back mirror). [`Augment::Dihedral`] adds the
 //! transposition (all 8 symmetries of the square). The DOGM itself is not symmetric (five radars
-//! in a fixed layout), which is why the mode is a choice [D] and not always on.
+//! in a fixed layout), which is why the mode is a choice [D] and not always on. Hand-written on
+//! the host batch rather than with burn's `Tensor::flip`/`swap_dims`: every sample draws its own
+//! transform, which on the device would mean splitting and re-concatenating the batch.
 
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;

@@ -15,7 +15,7 @@
 use dogm_core::corrector::Corrector;
 use dogm_core::dataset::{NuScenes, boxes_at};
 use dogm_core::error::CorrectorError;
-use dogm_core::grid::{GridFrame, GridSpec, NUM_STATES, argmax_state};
+use dogm_core::grid::{GridFrame, GridSpec, NUM_STATES, argmax_planes_into};
 use dogm_core::input::CycleInput;
 use labeler::Labeler;
 use labeler::boxes::LabelBox;
@@ -81,11 +81,7 @@ impl Corrector for OracleCorrector<'_> {
                 .iter()
                 .map(|a| annotation_box(a).footprint.world_to_grid_frame(&frame)),
         );
-        self.states.clear();
-        self.states.extend((0..n).map(|c| {
-            let p = [stack[c], stack[n + c], stack[2 * n + c], stack[3 * n + c]];
-            argmax_state(p).index() as u8
-        }));
+        argmax_planes_into(stack, n, &mut self.states);
         let gt = self
             .labeler
             .label_states(spec, &frame, &self.states, &self.boxes)

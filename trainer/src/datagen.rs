@@ -21,7 +21,7 @@ use std::collections::HashMap;
 use dogm_core::corrector::Corrector;
 use dogm_core::dataset::{CycleConfig, NuScenes, boxes_at, scene_cycles, scene_keyframes};
 use dogm_core::filter::{Dogm, DogmParams};
-use dogm_core::grid::{CellState, GridFrame, GridSpec, NUM_STATES, argmax_state};
+use dogm_core::grid::{CellState, GridFrame, GridSpec, NUM_STATES, argmax_planes};
 use labeler::Labeler;
 use labeler::drive::annotation_box;
 use rand::SeedableRng;
@@ -71,17 +71,7 @@ pub fn segment_seed(seed: u64, stage: usize, scene: &str, segment: usize) -> u64
 
 /// Hard labels of the first map of a stack (`4·K × cells`, channel-major).
 pub fn current_labels(stack: &[f32], cells: usize) -> Vec<u8> {
-    (0..cells)
-        .map(|c| {
-            let p = [
-                stack[c],
-                stack[cells + c],
-                stack[2 * cells + c],
-                stack[3 * cells + c],
-            ];
-            argmax_state(p) as u8
-        })
-        .collect()
+    argmax_planes(stack, cells)
 }
 
 /// Generates one scene's samples for a stage. `corrector` runs in the loop when given.

@@ -41,7 +41,7 @@ use dogm_core::corrector::Corrector;
 use dogm_core::dataset::{DatasetConfig, NuScenes, scene_cycles, scene_keyframes};
 use dogm_core::error::CorrectorError;
 use dogm_core::filter::{Dogm, DogmConfig};
-use dogm_core::grid::{DogMap, GridFrame, GridSpec, NUM_STATES, argmax_state};
+use dogm_core::grid::{DogMap, GridFrame, GridSpec, NUM_STATES, argmax_planes};
 use dogm_core::npy::{write_chw_f32, write_dogmap, write_hw_u8};
 use dogm_core::render::{
     Orientation, Palette, RenderOptions, compose_panels, render_labels, save_gif, save_png,
@@ -140,15 +140,6 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
     v.sort_by(f64::total_cmp);
     v[v.len() / 2]
-}
-
-fn argmax_planes(planes: &[f32], cells: usize) -> Vec<u8> {
-    (0..cells)
-        .map(|c| {
-            let p: [f32; NUM_STATES] = std::array::from_fn(|s| planes[s * cells + c]);
-            argmax_state(p).index() as u8
-        })
-        .collect()
 }
 
 /// Fraction of cells where `a` and `b` agree.
