@@ -292,13 +292,7 @@ impl DogMap {
     /// The 4-vector of cell `c`.
     #[inline]
     pub fn probs(&self, c: usize) -> [f32; NUM_STATES] {
-        let n = self.spec.cells();
-        [
-            self.planes[c],
-            self.planes[n + c],
-            self.planes[2 * n + c],
-            self.planes[3 * n + c],
-        ]
+        cell_vector(&self.planes, self.spec.cells(), c)
     }
 
     /// Sets the 4-vector of cell `c`.
@@ -334,10 +328,13 @@ pub fn argmax_planes(planes: &[f32], cells: usize) -> Vec<u8> {
 /// [`argmax_planes`] into a reused buffer (cleared first).
 pub fn argmax_planes_into(planes: &[f32], cells: usize, out: &mut Vec<u8>) {
     out.clear();
-    out.extend((0..cells).map(|c| {
-        let p: [f32; NUM_STATES] = std::array::from_fn(|s| planes[s * cells + c]);
-        argmax_state(p) as u8
-    }));
+    out.extend((0..cells).map(|c| argmax_state(cell_vector(planes, cells, c)) as u8));
+}
+
+/// The four state values of cell `c` in channel-major planes (`planes[s · cells + c]`).
+#[inline]
+pub fn cell_vector(planes: &[f32], cells: usize, c: usize) -> [f32; NUM_STATES] {
+    std::array::from_fn(|s| planes[s * cells + c])
 }
 
 /// Argmax of a 4-vector; ties resolve to the lower channel index.

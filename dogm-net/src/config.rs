@@ -258,6 +258,11 @@ pub struct LossConfig {
     /// Without it, the fusion's confidence test (`c > c_min`) sees rare classes (dynamic)
     /// inflated by their weight. Default `true`.
     pub prior_correction: bool,
+    /// τ, how much of the prior shift is undone [D]: the fusion gets `softmax(logits − τ·ln w)`.
+    /// `1` gives calibrated probabilities (the arg-max is the most probable state); smaller values
+    /// move the decision towards the rare classes (more dynamic cells flipped, at lower
+    /// precision); `0` equals `prior_correction = false`. Range `0..=1`. Default 1.
+    pub prior_correction_strength: f32,
 }
 
 impl Default for LossConfig {
@@ -267,6 +272,7 @@ impl Default for LossConfig {
             ignore_unknown: true,
             max_class_weight: 50.0,
             prior_correction: true,
+            prior_correction_strength: 1.0,
         }
     }
 }
@@ -278,6 +284,12 @@ impl LossConfig {
             return Err(invalid(
                 "net.loss.max_class_weight",
                 format!("must be positive and finite, got {}", self.max_class_weight),
+            ));
+        }
+        if !(0.0..=1.0).contains(&self.prior_correction_strength) {
+            return Err(invalid(
+                "net.loss.prior_correction_strength",
+                format!("must lie in 0..=1, got {}", self.prior_correction_strength),
             ));
         }
         Ok(())

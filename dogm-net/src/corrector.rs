@@ -23,8 +23,10 @@ pub struct NetCorrector {
     model: DogmUNet,
     device: Device,
     grid: GridSpec,
-    /// `ln w_c` subtracted from the logits before the softmax (prior correction), if any.
-    logit_offset: Option<[f32; NUM_STATES]>,
+    /// `ln w_c` of the class weights (prior correction), if it is on.
+    log_weights: Option<[f32; NUM_STATES]>,
+    /// τ: `τ · ln w_c` is subtracted from the logits before the softmax.
+    prior_strength: f32,
 }
 
 impl NetCorrector {
@@ -38,7 +40,8 @@ impl NetCorrector {
             model,
             device,
             grid,
-            logit_offset: None,
+            log_weights: None,
+            prior_strength: 1.0,
         }
     }
 
@@ -53,19 +56,33 @@ impl NetCorrector {
                 *o = w.ln();
             }
         }
-        self.logit_offset = Some(offset);
+        self.log_weights = Some(offset);
+        self
+    }
+
+    /// Applies `[net.loss]`'s prior-correction settings to a corrector whose offsets are those of
+    /// its class weights ([`Self::with_prior_correction`], or [`Self::from_checkpoint`]): off
+    /// with `prior_correction = false`, else the offsets scaled by `prior_correction_strength`
+    /// (τ: `softmax(logits − τ·ln w)`; τ replaces, never compounds, an earlier one). The
+    /// trainer's loop, the evaluator and `infer` all go through here.
+    pub fn with_loss_config(mut self, loss: &crate::config::LossConfig) -> Self {
+        if !loss.prior_correction {
+            self.log_weights = None;
+        }
+        self.prior_strength = loss.prior_correction_strength;
         self
     }
 
     /// Plain `softmax(logits)` (no prior correction).
     pub fn without_prior_correction(mut self) -> Self {
-        self.logit_offset = None;
+        self.log_weights = None;
         self
     }
 
-    /// The logit offsets of the prior correction, if it is on.
+    /// The logit offsets `τ · ln w` of the prior correction, if it is on.
     pub fn prior_correction(&self) -> Option<[f32; NUM_STATES]> {
-        self.logit_offset
+        self.log_weights
+            .map(|lw| lw.map(|v| v * self.prior_strength))
     }
 
     /// Loads a checkpoint for a run on `grid` with K = `history_len` (a checkpoint trained for
@@ -97,7 +114,7 @@ impl NetCorrector {
     /// Class probabilities for one stack (`4K × side × side` → `4 × side × side`).
     pub fn probabilities(&self, stack: &[f32], side: usize) -> Result<Vec<f32>, NetError> {
         let x = stacks_to_tensor(stack, 1, self.model.arch.in_channels(), side, &self.device)?;
-        let Some(offset) = self.logit_offset else {
+        let Some(offset) = self.prior_correction() else {
             return tensor_to_vec(softmax(self.model.forward(x), 1), "probabilities");
         };
         // Prior correction on the host: 4 × side² values, negligible next to the network.

@@ -118,3 +118,58 @@ fn prior_correction_divides_by_the_class_weights() -> TestResult {
     assert!(back.prior_correction().is_none());
     Ok(())
 }
+
+#[test]
+fn loss_config_scales_or_removes_the_prior_correction() -> TestResult {
+    // τ scales the offsets ln w; prior_correction = false removes them; weight 0 stays 0.
+    let (plain, grid, _) = setup(5)?;
+    let weights = dogm_net::ClassWeights {
+        weights: [0.0, 0.5, 1.0, 8.0],
+        scheme: dogm_net::WeightScheme::MedianFrequency,
+        ignore_unknown: true,
+        counts: dogm_net::LabelCounts::default(),
+    };
+    let full = NetCorrector::new(plain.model().clone(), grid, Device::flex())
+        .with_prior_correction(&weights);
+    let half = dogm_net::LossConfig {
+        prior_correction_strength: 0.5,
+        ..dogm_net::LossConfig::default()
+    };
+    // Applying the config twice sets τ, it does not compound it.
+    let offsets = full
+        .with_loss_config(&half)
+        .with_loss_config(&half)
+        .prior_correction()
+        .ok_or("offsets kept")?;
+    let want = [0.0, 0.5f32.ln() / 2.0, 0.0, 8.0f32.ln() / 2.0];
+    for k in 0..4 {
+        assert!(
+            (offsets[k] - want[k]).abs() < 1e-6,
+            "{offsets:?} vs {want:?}"
+        );
+    }
+    let off = dogm_net::LossConfig {
+        prior_correction: false,
+        ..dogm_net::LossConfig::default()
+    };
+    let none = NetCorrector::new(plain.model().clone(), grid, Device::flex())
+        .with_prior_correction(&weights)
+        .with_loss_config(&off);
+    assert!(none.prior_correction().is_none());
+    // The default (τ = 1) keeps the full correction.
+    let kept = NetCorrector::new(plain.model().clone(), grid, Device::flex())
+        .with_prior_correction(&weights)
+        .with_loss_config(&dogm_net::LossConfig::default())
+        .prior_correction()
+        .ok_or("offsets kept")?;
+    assert!((kept[3] - 8.0f32.ln()).abs() < 1e-6);
+    let bad = dogm_net::LossConfig {
+        prior_correction_strength: 1.5,
+        ..dogm_net::LossConfig::default()
+    };
+    assert!(
+        bad.validate()
+            .is_err_and(|e| e.to_string().contains("prior_correction_strength"))
+    );
+    Ok(())
+}

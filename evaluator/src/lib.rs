@@ -11,9 +11,12 @@
 //!   methods scored against it;
 //! - [`results`]: Markdown tables in the paper's layout with the paper's numbers as reference rows,
 //!   `results.json`, and the nuScenes submission `detections.json`;
+//! - [`breakdown`]: the open-loop breakdown of a network (alone and through Table I, on the
+//!   baseline's maps), grouped by what the fusion can change;
 //! - [`config`]: the `[eval]` section ([`EvalConfig`]).
 
 pub mod ap;
+pub mod breakdown;
 pub mod config;
 pub mod detection;
 pub mod error;

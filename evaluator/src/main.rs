@@ -4,7 +4,7 @@
 //! ```text
 //! cargo run --release -p evaluator -- [--config configs/quick.toml] [--dataroot D] [--version V]
 //!     [--split val] [--scene NAME]... [--max-scenes N] [--checkpoint DIR | --baseline-only | --oracle]
-//!     [--device flex] [--out DIR]
+//!     [--breakdown] [--device flex] [--out DIR]
 //! ```
 //!
 //! Prints the tables (Markdown, the paper's numbers as labelled reference rows) and writes
@@ -22,6 +22,7 @@ use dogm_core::dataset::{DatasetConfig, NuScenes, split_scenes};
 use dogm_core::filter::DogmConfig;
 use dogm_core::grid::GridSpec;
 use dogm_net::{DeviceChoice, NetCorrector};
+use evaluator::breakdown::{breakdown_markdown, open_loop_breakdown};
 use evaluator::oracle::OracleCorrector;
 use evaluator::runner::{RunSettings, evaluate_dataset};
 use evaluator::{EvalConfig, EvalSetup, markdown, write_outputs};
@@ -60,6 +61,11 @@ struct Cli {
     /// every cycle, one-hot, through the same Table I fusion (the ceiling of the hybrid).
     #[arg(long, conflicts_with_all = ["checkpoint", "baseline_only"])]
     oracle: bool,
+    /// Also write the open-loop breakdown of the network (`breakdown.md`, `breakdown.json`): the
+    /// baseline map held fixed, the network's arg-max alone and fused by Table I, and observed
+    /// cells grouped by (ground truth, baseline state, measurement within d_min). Needs a network.
+    #[arg(long, conflicts_with_all = ["baseline_only", "oracle"])]
+    breakdown: bool,
     /// Backend for the network: flex | ndarray | wgpu.
     #[arg(long, default_value = "flex")]
     device: String,
@@ -115,6 +121,19 @@ fn newest_checkpoint(run_dir: &Path) -> anyhow::Result<Option<PathBuf>> {
         .and_then(|s| s.get("checkpoint"))
         .and_then(|c| c.as_str());
     Ok(name.map(|n| run_dir.join(n)))
+}
+
+/// A progress bar over `len` units (`{prefix} … {pos}/{len} {unit}, {msg}`).
+fn progress_bar(len: usize, prefix: &'static str, unit: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(&format!(
+            "{{prefix}} {{bar:30}} {{pos}}/{{len}} {unit}, {{msg}} ({{elapsed}}, eta {{eta}})"
+        ))
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_prefix(prefix);
+    bar
 }
 
 fn run(cli: Cli) -> anyhow::Result<()> {
@@ -184,14 +203,20 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let c = NetCorrector::from_checkpoint(dir, grid, dogm_cfg.history_len, device)
                 .with_context(|| format!("loading checkpoint {}", dir.display()))?;
             let net_cfg: dogm_net::NetConfig = file.section("net")?;
-            Some(if net_cfg.loss.prior_correction {
-                c
-            } else {
-                c.without_prior_correction()
-            })
+            net_cfg
+                .loss
+                .validate()
+                .with_context(|| format!("{}: section [net.loss]", cli.config.display()))?;
+            Some(c.with_loss_config(&net_cfg.loss))
         }
     };
 
+    if cli.breakdown && corrector.is_none() {
+        bail!(
+            "--breakdown needs a network: pass --checkpoint DIR or train one first (no checkpoint in {})",
+            train_out_dir(&file).display()
+        );
+    }
     if !dataset.dataroot.is_dir() {
         bail!(
             "dataroot {} does not exist or is not a directory (pass --dataroot, or generate the synthetic dataset with `dogm synth`)",
@@ -236,14 +261,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     };
     let with_hybrid = corrector.is_some() || oracle.is_some();
     let runs_total = names.len() * if with_hybrid { 2 } else { 1 };
-    let bar = indicatif::ProgressBar::new(runs_total as u64);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{prefix} {bar:30} {pos}/{len} scene runs, {msg} ({elapsed}, eta {eta})",
-        )
-        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-    );
-    bar.set_prefix("evaluating");
+    let bar = progress_bar(runs_total, "evaluating", "scene runs");
     let setup = EvalSetup {
         grid,
         eval: eval_cfg.clone(),
@@ -261,15 +279,16 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         ),
     };
     let cycle_cfg = dataset.cycle_config();
+    let run_settings = RunSettings {
+        cycle_cfg: &cycle_cfg,
+        params: &params,
+        seed: dogm_cfg.seed,
+    };
     let results = evaluate_dataset(
         &db,
         &names,
         &setup,
-        RunSettings {
-            cycle_cfg: &cycle_cfg,
-            params: &params,
-            seed: dogm_cfg.seed,
-        },
+        run_settings,
         match (&mut corrector, &mut oracle) {
             (Some(c), _) => Some(c as &mut dyn Corrector),
             (None, Some(o)) => Some(o as &mut dyn Corrector),
@@ -281,6 +300,18 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         },
     )?;
     bar.finish_and_clear();
+    let breakdown = match (&mut corrector, cli.breakdown) {
+        (Some(c), true) => {
+            let bar = progress_bar(names.len(), "open-loop breakdown", "scenes");
+            let b = open_loop_breakdown(&db, &names, &setup, run_settings, c, |scene| {
+                bar.set_message(scene.to_owned());
+                bar.inc(1);
+            })?;
+            bar.finish_and_clear();
+            Some(b)
+        }
+        _ => None,
+    };
     let mut results = results;
     if oracle.is_some() {
         if let Some(m) = results.methods.get_mut(1) {
@@ -294,8 +325,19 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     std::fs::create_dir_all(&out_dir)
         .with_context(|| format!("creating output directory {}", out_dir.display()))?;
     file.write_copy(&out_dir)?;
-    let written = write_outputs(&results, &out_dir)?;
+    let mut written = write_outputs(&results, &out_dir)?;
     println!("{}", markdown(&results));
+    if let Some(b) = &breakdown {
+        let text = breakdown_markdown(b);
+        println!("{text}");
+        let md = out_dir.join("breakdown.md");
+        dogm_core::io::write_atomic(&md, text.as_bytes())
+            .with_context(|| format!("writing {}", md.display()))?;
+        let js = out_dir.join("breakdown.json");
+        dogm_core::io::write_json_atomic(&js, b)
+            .with_context(|| format!("writing {}", js.display()))?;
+        written.extend([md, js]);
+    }
     println!(
         "evaluated {} scene(s), {} keyframe(s) in {:.1} s; wrote {}",
         results.scenes.len(),

@@ -76,15 +76,12 @@ impl Corrector for OracleCorrector<'_> {
             .map_err(|e| CorrectorError(format!("oracle: boxes of sample_data {token}: {e}")))?;
         let frame = GridFrame::Ego { pose: *pose };
         self.boxes.clear();
-        self.boxes.extend(
-            annotations
-                .iter()
-                .map(|a| annotation_box(a).footprint.world_to_grid_frame(&frame)),
-        );
+        self.boxes
+            .extend(annotations.iter().map(|a| annotation_box(a).footprint));
         argmax_planes_into(stack, n, &mut self.states);
         let gt = self
             .labeler
-            .label_states(spec, &frame, &self.states, &self.boxes)
+            .label_states_world(spec, &frame, &self.states, &self.boxes)
             .map_err(|e| CorrectorError(format!("oracle: labelling sample_data {token}: {e}")))?;
         probs_out.fill(0.0);
         for (c, &l) in gt.labels.iter().enumerate() {

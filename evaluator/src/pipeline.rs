@@ -13,7 +13,7 @@
 //! baseline run's ego pose at the keyframe defines the detection square of that keyframe.
 
 use dogm_core::grid::{EgoPose2, GridFrame, GridSpec};
-use labeler::{GtLabels, LabelBox, LabelStats, Labeler, LabelerConfig};
+use labeler::{GtLabels, LabelStats, Labeler, LabelerConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::config::EvalConfig;
@@ -100,11 +100,12 @@ pub fn label_keyframe(
     run: &KeyframeRun,
     objects: &[GtObject],
 ) -> Result<GtLabels, EvalError> {
-    let boxes: Vec<LabelBox> = objects
-        .iter()
-        .map(|o| o.footprint.world_to_grid_frame(&run.frame))
-        .collect();
-    Ok(labeler.label_states(&run.spec, &run.frame, &run.labels, &boxes)?)
+    Ok(labeler.label_states_world(
+        &run.spec,
+        &run.frame,
+        &run.labels,
+        objects.iter().map(|o| &o.footprint),
+    )?)
 }
 
 fn add_stats(a: &mut LabelStats, b: &LabelStats) {

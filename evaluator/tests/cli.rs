@@ -120,3 +120,29 @@ fn bad_config_key_is_named() -> std::io::Result<()> {
     assert_clean_failure(&missing, &["/nonexistent/config.toml"]);
     Ok(())
 }
+
+#[test]
+fn breakdown_without_a_network_is_refused_before_any_run() -> std::io::Result<()> {
+    // A config whose trainer run directory holds no checkpoint, and no --checkpoint: the
+    // breakdown has no network to score, said before the dataset is even opened.
+    let tmp = tempfile::tempdir()?;
+    let cfg = tmp.path().join("ci.toml");
+    let text = std::fs::read_to_string(configs())?.replace(
+        "out_dir = \"runs/ci\"",
+        &format!(
+            "out_dir = {:?}",
+            tmp.path().join("no-run").display().to_string()
+        ),
+    );
+    std::fs::write(&cfg, text)?;
+    let out = Command::new(env!("CARGO_BIN_EXE_evaluator"))
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--breakdown", "--dataroot", "/nonexistent/nuscenes-root"])
+        .output()?;
+    assert_clean_failure(&out, &["--breakdown needs a network", "no-run"]);
+    // With the baseline only it is a usage error (clap, exit 2).
+    let both = evaluator(&["--breakdown", "--baseline-only"])?;
+    assert_eq!(both.status.code(), Some(2));
+    Ok(())
+}

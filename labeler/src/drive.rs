@@ -66,6 +66,9 @@ pub struct KeyframeSnapshot {
     /// current ego view), if requested: exactly what the corrector received when one ran,
     /// otherwise the engine's history after the step.
     pub stack: Option<Vec<f32>>,
+    /// The cycle's distance to the nearest current measurement per cell (m, filter grid,
+    /// `+∞` beyond the fusion's `d_min` neighbourhood), if requested.
+    pub d_meas_m: Option<Vec<f32>>,
     /// The filter's objects at this cycle.
     pub objects: Vec<DetectedObject>,
     /// The keyframe's annotations.
@@ -83,6 +86,8 @@ pub struct DriveOptions {
     pub ego_view: bool,
     /// Keep the K-map input stack with this K (0 = none; at most `dogm.history_len`).
     pub stack_len: usize,
+    /// Keep the cycle's `d_meas` plane ([`KeyframeSnapshot::d_meas_m`]).
+    pub d_meas: bool,
 }
 
 /// A world-frame label box from a dataset annotation.
@@ -156,6 +161,7 @@ pub fn run_scene(
             (_, Some(s)) => Some(s.to_vec()),
             (k, None) => Some(dogm.history().stack(&cycle.ego, k)),
         };
+        let d_meas_m = opts.d_meas.then(|| dogm.measurement().d_meas_m().to_vec());
         let objects = if opts.objects {
             dogm.objects().map_err(filter_err(cycle.timestamp_us))?
         } else {
@@ -170,6 +176,7 @@ pub fn run_scene(
             map: map_copy,
             ego_map,
             stack,
+            d_meas_m,
             objects,
             boxes: kf.annotations.iter().map(annotation_box).collect(),
         });

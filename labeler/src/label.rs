@@ -161,6 +161,23 @@ impl Labeler {
         Ok(GtLabels { labels, stats })
     }
 
+    /// Labels hard states laid out in `frame` with boxes given in **world** coordinates (each
+    /// converted with [`LabelBox::world_to_grid_frame`]): the one path from annotations to
+    /// ground truth for the evaluator, the trainer's samples, the oracle and the binaries.
+    pub fn label_states_world<'b>(
+        &self,
+        spec: &GridSpec,
+        frame: &GridFrame,
+        states: &[u8],
+        world_boxes: impl IntoIterator<Item = &'b LabelBox>,
+    ) -> Result<GtLabels, LabelError> {
+        let boxes: Vec<LabelBox> = world_boxes
+            .into_iter()
+            .map(|b| b.world_to_grid_frame(frame))
+            .collect();
+        self.label_states(spec, frame, states, &boxes)
+    }
+
     /// Labels a DOGMap (its argmax states) with boxes in the map's frame.
     pub fn label_map(&self, map: &DogMap, boxes: &[LabelBox]) -> Result<GtLabels, LabelError> {
         self.label_states(&map.spec, &map.frame, &map.argmax_states(), boxes)
@@ -172,11 +189,7 @@ impl Labeler {
         map: &DogMap,
         world_boxes: &[LabelBox],
     ) -> Result<GtLabels, LabelError> {
-        let boxes: Vec<LabelBox> = world_boxes
-            .iter()
-            .map(|b| b.world_to_grid_frame(&map.frame))
-            .collect();
-        self.label_map(map, &boxes)
+        self.label_states_world(&map.spec, &map.frame, &map.argmax_states(), world_boxes)
     }
 }
 

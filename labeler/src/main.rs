@@ -23,7 +23,7 @@ use dogm_core::filter::DogmConfig;
 use dogm_core::grid::GridSpec;
 use labeler::drive::{DriveOptions, run_scene};
 use labeler::output::{side_by_side, write_labels_npy, write_map_npy, write_png};
-use labeler::{LabelBox, Labeler, LabelerConfig};
+use labeler::{Labeler, LabelerConfig};
 
 /// Ground-truth DOGMaps from projected boxes (paper §III-B.2) for one scene.
 #[derive(Debug, Parser)]
@@ -136,13 +136,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         let Some(map) = &s.map else {
             bail!("internal: keyframe {} has no map", s.sample_token);
         };
-        let boxes: Vec<LabelBox> = s
-            .boxes
-            .iter()
-            .map(|b| b.footprint.world_to_grid_frame(&map.frame))
-            .collect();
         let gt = labeler
-            .label_states(&map.spec, &map.frame, &s.labels, &boxes)
+            .label_states_world(
+                &map.spec,
+                &map.frame,
+                &s.labels,
+                s.boxes.iter().map(|b| &b.footprint),
+            )
             .with_context(|| format!("labelling keyframe {}", s.sample_token))?;
         let stem = format!("kf{k:03}");
         let gt_file = format!("{stem}_gt.npy");

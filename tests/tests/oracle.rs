@@ -4,55 +4,28 @@
 //! If this fails, no network can make the hybrid better than the baseline (see
 //! `evaluator::oracle`).
 
-use std::path::Path;
-
-use dogm_core::config::ConfigFile;
-use dogm_core::dataset::NuScenes;
-use evaluator::EvalSetup;
 use evaluator::oracle::OracleCorrector;
-use evaluator::runner::{RunSettings, evaluate_dataset};
+use evaluator::runner::evaluate_dataset;
 use labeler::Labeler;
-use trainer::run::RunSetup;
 
 #[test]
 fn oracle_corrector_improves_dynamic_cells_through_the_fusion() {
     let tmp = tempfile::tempdir().expect("tempdir");
-    let root = tmp.path().join("data");
-    let synth = e2e_tests::tiny_dataset(&root).expect("tiny synthetic dataset");
-    let version = synth.version();
-    let text = e2e_tests::ci_config_text(
-        &root,
-        &version,
-        &tmp.path().join("run"),
+    let f = e2e_tests::eval_fixture(
+        tmp.path(),
         &[("labeler", "dynamic_outside_boxes", "static".into())],
     )
-    .expect("config");
-    let file = ConfigFile::parse(&text, Path::new("oracle.toml")).expect("config parses");
-    let setup = RunSetup::from_file(file).expect("config is valid");
-    let db = NuScenes::load(&root, &version).expect("dataset loads");
-    let eval_setup = EvalSetup {
-        grid: setup.grid,
-        eval: setup.eval.clone(),
-        labeler: setup.labeler.clone(),
-        config_text: text.clone(),
-        dataset: version.clone(),
-    };
+    .expect("tiny dataset and config");
     let mut oracle = OracleCorrector::new(
-        &db,
-        Labeler::new(setup.labeler.clone()).expect("labeler config"),
+        &f.db,
+        Labeler::new(f.setup.labeler.clone()).expect("labeler config"),
     );
-    let cycle_cfg = setup.dataset.cycle_config();
     // Every scene of the tiny set: five 3-s scenes, 30 keyframes.
-    let names: Vec<String> = (0..5).map(|i| format!("synth-{i:04}")).collect();
     let results = evaluate_dataset(
-        &db,
-        &names,
-        &eval_setup,
-        RunSettings {
-            cycle_cfg: &cycle_cfg,
-            params: &setup.params,
-            seed: setup.dogm.seed,
-        },
+        &f.db,
+        &f.names,
+        &f.eval,
+        f.run_settings(),
         Some(&mut oracle),
         |_, _| {},
     )

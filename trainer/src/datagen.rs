@@ -144,13 +144,13 @@ pub fn scene_samples(
             }
             let frame = GridFrame::Ego { pose: cycle.ego };
             let labels = current_labels(&stack, cells);
-            let boxes: Vec<_> = annotations
+            let world_boxes: Vec<_> = annotations
                 .iter()
-                .map(|a| annotation_box(a).footprint.world_to_grid_frame(&frame))
+                .map(|a| annotation_box(a).footprint)
                 .collect();
             let gt = ctx
                 .labeler
-                .label_states(&ctx.spec, &frame, &labels, &boxes)?;
+                .label_states_world(&ctx.spec, &frame, &labels, &world_boxes)?;
             // A keyframe with no observed cell (the first cycle of a segment, before any
             // evidence) carries no supervision: unknown never enters the loss.
             if gt.labels.iter().all(|&l| l == 0) {

@@ -593,12 +593,9 @@ fn make_corrector(
     weights: &ClassWeights,
     device: &burn::prelude::Device,
 ) -> NetCorrector {
-    let c = NetCorrector::new(model, setup.grid, device.clone());
-    if setup.net.loss.prior_correction {
-        c.with_prior_correction(weights)
-    } else {
-        c
-    }
+    NetCorrector::new(model, setup.grid, device.clone())
+        .with_prior_correction(weights)
+        .with_loss_config(&setup.net.loss)
 }
 
 fn fmt_opt(v: Option<f64>) -> String {

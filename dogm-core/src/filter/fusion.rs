@@ -19,7 +19,7 @@
 use crate::error::FilterError;
 use crate::filter::bayes::clamp_normalise;
 use crate::filter::config::{FusionParams, NearRule};
-use crate::grid::{CellState, NUM_STATES, argmax_state};
+use crate::grid::{CellState, NUM_STATES, argmax_state, cell_vector};
 
 /// NEAR(d) under the configured reading.
 #[inline]
@@ -30,7 +30,7 @@ pub fn is_near(d_meas_m: f32, p: &FusionParams) -> bool {
     }
 }
 
-/// Table I for one cell.
+/// Table I for one cell, with `d_meas` read through [`is_near`].
 #[inline]
 pub fn fuse_cell(
     s_g: CellState,
@@ -39,19 +39,32 @@ pub fn fuse_cell(
     d_meas_m: f32,
     p: &FusionParams,
 ) -> CellState {
+    fuse_cell_near(s_g, s_n, confidence, is_near(d_meas_m, p), p.c_min)
+}
+
+/// Table I for one cell with NEAR already decided (for callers that know it per cell class,
+/// e.g. the evaluator's open-loop breakdown).
+#[inline]
+pub fn fuse_cell_near(
+    s_g: CellState,
+    s_n: CellState,
+    confidence: f32,
+    near: bool,
+    c_min: f32,
+) -> CellState {
     use CellState::*;
     match (s_g, s_n) {
         (Unknown, _) => Unknown,
         (Free, Unknown | Free) => Free,
         (Free, Static) => {
-            if is_near(d_meas_m, p) {
+            if near {
                 Static
             } else {
                 Free
             }
         }
         (Free, Dynamic) => {
-            if is_near(d_meas_m, p) {
+            if near {
                 Dynamic
             } else {
                 Free
@@ -59,7 +72,7 @@ pub fn fuse_cell(
         }
         (Static, Unknown | Free | Static) => Static,
         (Static, Dynamic) => {
-            if confidence > p.c_min {
+            if confidence > c_min {
                 Dynamic
             } else {
                 Static
@@ -67,7 +80,7 @@ pub fn fuse_cell(
         }
         (Dynamic, Unknown | Free | Dynamic) => Dynamic,
         (Dynamic, Static) => {
-            if confidence > p.c_min {
+            if confidence > c_min {
                 Static
             } else {
                 Dynamic
@@ -106,20 +119,14 @@ pub fn fuse_grid(
         )));
     }
     for c in 0..n {
-        let g = [
-            dogm_planes[c],
-            dogm_planes[n + c],
-            dogm_planes[2 * n + c],
-            dogm_planes[3 * n + c],
-        ];
-        let q = [
-            net_probs[c],
-            net_probs[n + c],
-            net_probs[2 * n + c],
-            net_probs[3 * n + c],
-        ];
-        let (s_n, conf) = label_and_confidence(q);
-        fused_out[c] = fuse_cell(argmax_state(g), s_n, conf, d_meas_m[c], p) as u8;
+        let (s_n, conf) = label_and_confidence(cell_vector(net_probs, n, c));
+        fused_out[c] = fuse_cell(
+            argmax_state(cell_vector(dogm_planes, n, c)),
+            s_n,
+            conf,
+            d_meas_m[c],
+            p,
+        ) as u8;
     }
     Ok(())
 }
@@ -138,12 +145,7 @@ pub fn write_back(
     let n = fused.len();
     let mut changed = 0;
     for c in 0..n {
-        let p = [
-            planes[c],
-            planes[n + c],
-            planes[2 * n + c],
-            planes[3 * n + c],
-        ];
+        let p = cell_vector(planes, n, c);
         let s_g = argmax_state(p);
         let s_f = CellState::from_index(fused[c] as usize).unwrap_or(s_g);
         newly_dynamic[c] = false;

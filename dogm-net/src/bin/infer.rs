@@ -194,6 +194,12 @@ fn run(args: Args) -> Result<()> {
     let lab_cfg: LabelerConfig = file.section(LabelerConfig::SECTION)?;
     let labeler = Labeler::new(lab_cfg.clone()).context("[labeler] config")?;
 
+    // The config's [net.loss] decides the prior correction, as in the trainer and evaluator.
+    let net_cfg: dogm_net::NetConfig = file.section("net")?;
+    net_cfg
+        .loss
+        .validate()
+        .with_context(|| format!("[net.loss] of {}", file.path.display()))?;
     let mut net = NetCorrector::from_checkpoint(&args.checkpoint, spec, k, args.device)
         .with_context(|| {
             format!(
@@ -203,7 +209,8 @@ fn run(args: Args) -> Result<()> {
                 spec.side(),
                 args.device
             )
-        })?;
+        })?
+        .with_loss_config(&net_cfg.loss);
 
     let db = NuScenes::load(&dataset.dataroot, &dataset.version).with_context(|| {
         format!(

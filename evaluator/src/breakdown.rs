@@ -1,0 +1,302 @@
+//! Open-loop breakdown of the hybrid: where the network's opinion reaches the map through the
+//! Table I fusion, and where it is right.
+//!
+//! Table II scores the closed loop, where the network's corrections feed back into the filter;
+//! that mixes three causes of a gap to the ground truth: the network's mistakes, the fusion's
+//! rules (`d_min`, `c_min`, "occupancy is never removed"), and the feedback. This breakdown holds
+//! the map fixed: the **baseline** DOGM runs alone, and at every keyframe the network reads the
+//! baseline's own input stack, its answer is fused with the baseline map by the same
+//! [`fuse_grid`] the engine uses (same `d_meas`, same parameters), and three label grids are
+//! scored against the same ground truth as Table II (the baseline map corrected with the
+//! keyframe's boxes):
+//! - *network alone*: the network's arg-max on every observed cell (what a pure segmentation
+//!   network would claim);
+//! - *fused (open loop)*: Table I of the baseline map and the network's answer;
+//! - the baseline itself;
+//! - *a perfect network, open loop*: what Table I would make of the ground truth itself as the
+//!   network's answer (confidence 1) on the same maps — the ceiling of the fused row.
+//!
+//! Cells are also grouped by (ground truth, baseline state, NEAR(d_meas)) — e.g. "dynamic in
+//! the ground truth, free in the baseline, no measurement within `d_min`" is a cell no network
+//! can fix through Table I — with, per group, what the network answered, how often above
+//! `c_min`, and what the fusion made of it.
+
+use std::collections::BTreeMap;
+
+use dogm_core::corrector::Corrector;
+use dogm_core::dataset::NuScenes;
+use dogm_core::filter::config::FusionParams;
+use dogm_core::filter::fuse_grid;
+use dogm_core::filter::fusion::{fuse_cell_near, is_near, label_and_confidence};
+use dogm_core::filter::view::resample_probs;
+use dogm_core::grid::{CellState, GridFrame, NUM_STATES, argmax_planes_into, cell_vector};
+use labeler::Labeler;
+use labeler::drive::{DriveOptions, run_scene};
+use serde::Serialize;
+
+use crate::error::EvalError;
+use crate::grid_metrics::ConfusionMatrix;
+use crate::pipeline::EvalSetup;
+use crate::runner::RunSettings;
+
+/// Cells of one (ground truth, baseline, NEAR) group and what happened to them.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct GroupCounts {
+    /// Cells in the group.
+    pub cells: u64,
+    /// The network's arg-max, per state.
+    pub network: [u64; NUM_STATES],
+    /// The network's arg-max where its probability exceeds `c_min`, per state.
+    pub network_confident: [u64; NUM_STATES],
+    /// The fused label, per state.
+    pub fused: [u64; NUM_STATES],
+}
+
+/// One row of the breakdown.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct GroupRow {
+    /// Ground-truth state.
+    pub gt: CellState,
+    /// Baseline state.
+    pub baseline: CellState,
+    /// A current measurement within `d_min` (the fusion's NEAR).
+    pub near: bool,
+    /// What happened.
+    pub counts: GroupCounts,
+}
+
+/// See the module doc.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Breakdown {
+    /// Keyframes scored.
+    pub keyframes: u64,
+    /// The baseline's labels against the ground truth (Table II's baseline).
+    pub baseline: ConfusionMatrix,
+    /// The network's arg-max against the ground truth.
+    pub network: ConfusionMatrix,
+    /// Table I of baseline map and network, against the ground truth.
+    pub fused: ConfusionMatrix,
+    /// Table I of baseline map and the ground truth as the answer (confidence 1): the ceiling.
+    pub perfect: ConfusionMatrix,
+    /// Observed cells grouped by (ground truth, baseline, NEAR), in that order.
+    pub groups: Vec<GroupRow>,
+    /// The fusion's confidence threshold.
+    pub c_min: f32,
+    /// The fusion's distance threshold (m).
+    pub d_min_m: f32,
+}
+
+#[derive(Default)]
+struct Acc {
+    keyframes: u64,
+    baseline: ConfusionMatrix,
+    network: ConfusionMatrix,
+    fused: ConfusionMatrix,
+    groups: BTreeMap<(u8, u8, bool), GroupCounts>,
+}
+
+/// Runs the baseline over `names` and scores the network `corrector` in the open loop (module
+/// doc). `on_scene(scene)` is called after each scene. The corrector is asked at keyframes only
+/// and [`Corrector::begin_cycle`] is not called: a learned network, not the oracle (which
+/// needs the cycle and refuses without it).
+pub fn open_loop_breakdown(
+    db: &NuScenes,
+    names: &[String],
+    setup: &EvalSetup,
+    run: RunSettings<'_>,
+    corrector: &mut dyn Corrector,
+    mut on_scene: impl FnMut(&str),
+) -> Result<Breakdown, EvalError> {
+    let labeler = Labeler::new(setup.labeler.clone())?;
+    let spec = setup.grid;
+    let n = spec.cells();
+    let k = corrector.history_len();
+    let fusion: &FusionParams = &run.params.fusion;
+    let mut acc = Acc::default();
+    let mut net_ego = vec![0.0f32; NUM_STATES * n];
+    let mut net_world = vec![0.0f32; NUM_STATES * n];
+    let mut net_labels = vec![0u8; n];
+    let mut fused = vec![0u8; n];
+    let mut fill = [0.0f32; NUM_STATES];
+    fill[CellState::Unknown.index()] = 1.0;
+    for scene in names {
+        let run_err = |source: Box<dyn std::error::Error + Send + Sync>| EvalError::Run {
+            scene: scene.clone(),
+            method: "baseline (open-loop breakdown)".to_owned(),
+            source,
+        };
+        let snaps = run_scene(
+            db,
+            scene,
+            run.cycle_cfg,
+            spec,
+            run.params,
+            run.seed,
+            None,
+            DriveOptions {
+                keep_maps: true,
+                stack_len: k,
+                d_meas: true,
+                ..DriveOptions::default()
+            },
+            |_, _| {},
+        )
+        .map_err(|e| run_err(Box::new(e)))?;
+        for s in &snaps {
+            let missing = |what: &str| {
+                run_err(format!("keyframe {}: no {what} in the snapshot", s.sample_token).into())
+            };
+            let map = s.map.as_ref().ok_or_else(|| missing("map"))?;
+            let stack = s.stack.as_ref().ok_or_else(|| missing("input stack"))?;
+            let d_meas = s.d_meas_m.as_ref().ok_or_else(|| missing("d_meas plane"))?;
+            let gt = labeler
+                .label_states_world(
+                    &spec,
+                    &s.frame,
+                    &s.labels,
+                    s.boxes.iter().map(|b| &b.footprint),
+                )?
+                .labels;
+            corrector
+                .correct(&spec, stack, &mut net_ego)
+                .map_err(|e| run_err(Box::new(e)))?;
+            resample_probs(
+                &spec,
+                &GridFrame::Ego { pose: s.ego },
+                &net_ego,
+                &s.frame,
+                &mut net_world,
+                fill,
+            );
+            argmax_planes_into(&net_world, n, &mut net_labels);
+            fuse_grid(&map.planes, &net_world, d_meas, fusion, &mut fused)
+                .map_err(|e| run_err(Box::new(e)))?;
+            acc.baseline.add(&gt, &s.labels)?;
+            acc.network.add(&gt, &net_labels)?;
+            acc.fused.add(&gt, &fused)?;
+            acc.keyframes += 1;
+            for c in 0..n {
+                if gt[c] == CellState::Unknown as u8 {
+                    continue;
+                }
+                let (s_n, conf) = label_and_confidence(cell_vector(&net_world, n, c));
+                let g = acc
+                    .groups
+                    .entry((gt[c], s.labels[c], is_near(d_meas[c], fusion)))
+                    .or_default();
+                g.cells += 1;
+                g.network[s_n.index()] += 1;
+                if conf > fusion.c_min {
+                    g.network_confident[s_n.index()] += 1;
+                }
+                g.fused[usize::from(fused[c])] += 1;
+            }
+        }
+        on_scene(scene);
+    }
+    let state = |i: u8| CellState::from_index(usize::from(i)).unwrap_or(CellState::Unknown);
+    let mut perfect = ConfusionMatrix {
+        frames: acc.keyframes,
+        ..ConfusionMatrix::default()
+    };
+    for (&(gt, base, near), g) in &acc.groups {
+        // The answer is the ground truth at confidence 1.
+        let fused = fuse_cell_near(state(base), state(gt), 1.0, near, fusion.c_min);
+        perfect.counts[usize::from(gt)][fused.index()] += g.cells;
+    }
+    Ok(Breakdown {
+        keyframes: acc.keyframes,
+        baseline: acc.baseline,
+        network: acc.network,
+        fused: acc.fused,
+        perfect,
+        groups: acc
+            .groups
+            .into_iter()
+            .map(|((gt, base, near), counts)| GroupRow {
+                gt: state(gt),
+                baseline: state(base),
+                near,
+                counts,
+            })
+            .collect(),
+        c_min: fusion.c_min,
+        d_min_m: fusion.d_min_m,
+    })
+}
+
+fn pct(v: Option<f64>) -> String {
+    v.map_or_else(|| "—".to_owned(), |x| format!("{:.1}", 100.0 * x))
+}
+
+fn share(part: u64, whole: u64) -> String {
+    if whole == 0 {
+        "—".to_owned()
+    } else {
+        format!("{:.1}", 100.0 * part as f64 / whole as f64)
+    }
+}
+
+/// The breakdown as Markdown: Table II rows for the three label grids, then the groups.
+pub fn breakdown_markdown(b: &Breakdown) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::new();
+    let _ = writeln!(
+        s,
+        "## Open-loop breakdown ({} keyframes; baseline map fixed, network on its input stack, Table I with d_min {} m, c_min {})\n",
+        b.keyframes, b.d_min_m, b.c_min
+    );
+    let _ = writeln!(
+        s,
+        "| labels | IoU free | IoU static | IoU dynamic | mIoU | P dynamic | R dynamic |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    for (name, m) in [
+        ("baseline", &b.baseline),
+        ("network alone (arg-max)", &b.network),
+        ("fused, open loop (Table I)", &b.fused),
+        ("perfect network, open loop (ceiling)", &b.perfect),
+    ] {
+        let g = m.metrics();
+        let _ = writeln!(
+            s,
+            "| {name} | {} | {} | {} | {} | {} | {} |",
+            pct(g.iou.free),
+            pct(g.iou.static_),
+            pct(g.iou.dynamic),
+            pct(g.iou.mean),
+            pct(g.precision.dynamic),
+            pct(g.recall.dynamic)
+        );
+    }
+    let _ = writeln!(
+        s,
+        "\nObserved cells by (ground truth, baseline, NEAR = a measurement within d_min): the network's arg-max (percent of the group: U/F/S/D), the share of those above c_min, and the fused label.\n"
+    );
+    let _ = writeln!(
+        s,
+        "| GT | baseline | NEAR | cells | network U/F/S/D % | network > c_min % | fused U/F/S/D % |"
+    );
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|");
+    for r in &b.groups {
+        let c = &r.counts;
+        let four = |v: &[u64; NUM_STATES]| {
+            v.iter()
+                .map(|&x| share(x, c.cells))
+                .collect::<Vec<_>>()
+                .join(" / ")
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} |",
+            r.gt.name(),
+            r.baseline.name(),
+            if r.near { "yes" } else { "no" },
+            c.cells,
+            four(&c.network),
+            share(c.network_confident.iter().sum(), c.cells),
+            four(&c.fused)
+        );
+    }
+    s
+}
