@@ -5,7 +5,9 @@
 //! 1. state changes only where the DOGM observed (s_G = U stays U);
 //! 2. DOGM occupancy (S or D) is never removed;
 //! 3. S ↔ D flips need c > c_min;
-//! 4. free → occupied needs NEAR(d), and takes the network's occupied class.
+//! 4. free → occupied needs NEAR(d), and takes the network's occupied class;
+//!    with the [D] extension, free → dynamic may also be NEAR within `dynamic_d_min`, given
+//!    `c > dynamic_far_c_min`.
 
 use dogm_core::filter::config::{DistanceMetric, FusionParams, NearRule};
 use dogm_core::filter::fusion::{fuse_cell, fuse_grid, write_back};
@@ -16,10 +18,12 @@ fn occupied(s: CellState) -> bool {
 }
 
 fn expected(g: CellState, n: CellState, c: f32, d: f32, p: &FusionParams) -> CellState {
-    let near = match p.near_rule {
-        NearRule::Text => d <= p.d_min_m,
-        NearRule::Table => d > p.d_min_m,
+    let within = |r: f32| match p.near_rule {
+        NearRule::Text => d <= r,
+        NearRule::Table => d > r,
     };
+    let near = within(p.d_min_m)
+        || (n == CellState::Dynamic && within(p.dynamic_d_min_m) && c > p.dynamic_far_c_min);
     if g == CellState::Unknown {
         return g; // rule 1
     }
@@ -37,19 +41,32 @@ fn expected(g: CellState, n: CellState, c: f32, d: f32, p: &FusionParams) -> Cel
 #[test]
 fn every_state_combination_follows_table_one() {
     let mut checked = 0;
+    // (dynamic_d_min, dynamic_far_c_min): Table I as printed, the wider radius for dynamic
+    // answers without and with its own confidence.
+    let dynamic = [(0.5, 0.0), (1.0, 0.0), (1.0, 0.9)];
     for near_rule in [NearRule::Text, NearRule::Table] {
-        for metric in [DistanceMetric::Linf, DistanceMetric::L2] {
+        for (metric, (dynamic_d_min_m, dynamic_far_c_min)) in [
+            DistanceMetric::Linf,
+            DistanceMetric::L2,
+            DistanceMetric::Linf,
+            DistanceMetric::L2,
+        ]
+        .into_iter()
+        .zip([dynamic[0], dynamic[0], dynamic[1], dynamic[2]])
+        {
             let p = FusionParams {
                 d_min_m: 0.5,
                 c_min: 0.5,
                 near_rule,
                 metric,
                 beta: 0.9,
+                dynamic_d_min_m,
+                dynamic_far_c_min,
             };
             for g in CellState::ALL {
                 for n in CellState::ALL {
                     for c in [0.25, 0.5, 0.5001, 0.99] {
-                        for d in [0.0, 0.2, 0.5, 0.5001, 3.0, f32::INFINITY] {
+                        for d in [0.0, 0.2, 0.5, 0.5001, 1.0, 1.0001, 3.0, f32::INFINITY] {
                             let got = fuse_cell(g, n, c, d, &p);
                             assert_eq!(
                                 got,
@@ -69,7 +86,7 @@ fn every_state_combination_follows_table_one() {
             }
         }
     }
-    assert_eq!(checked, 2 * 2 * 16 * 4 * 6);
+    assert_eq!(checked, 2 * 4 * 16 * 4 * 8);
 }
 
 #[test]
@@ -120,6 +137,40 @@ fn table_cells_spelled_out() {
     };
     assert_eq!(fuse_cell(Free, Static, conf, far, &t), Static);
     assert_eq!(fuse_cell(Free, Static, conf, near, &t), Free);
+}
+
+#[test]
+fn wider_dynamic_near_reaches_only_confident_dynamic_answers() {
+    use CellState::*;
+    let p = FusionParams {
+        dynamic_d_min_m: 1.2,
+        dynamic_far_c_min: 0.8,
+        ..FusionParams::default()
+    };
+    let band = 0.9; // beyond d_min (0.5), within dynamic_d_min
+    assert_eq!(fuse_cell(Free, Dynamic, 0.85, band, &p), Dynamic);
+    assert_eq!(
+        fuse_cell(Free, Dynamic, 0.75, band, &p),
+        Free,
+        "needs c > 0.8"
+    );
+    assert_eq!(
+        fuse_cell(Free, Static, 0.99, band, &p),
+        Free,
+        "static keeps d_min"
+    );
+    assert_eq!(
+        fuse_cell(Free, Dynamic, 0.99, 1.3, &p),
+        Free,
+        "beyond the radius"
+    );
+    assert_eq!(
+        fuse_cell(Free, Dynamic, 0.3, 0.4, &p),
+        Dynamic,
+        "within d_min: arg-max"
+    );
+    // Occupied cells are untouched by the extension.
+    assert_eq!(fuse_cell(Static, Dynamic, 0.45, band, &p), Static);
 }
 
 #[test]

@@ -3,10 +3,12 @@
 //! Vulkan adapter is Mesa's lavapipe, `apt-get install -y mesa-vulkan-drivers`) and on flex,
 //! and the logits agree within 1e-4 · max(1, max |logit|) (float reassociation in the GPU
 //! kernels; the test prints the measured max |diff|: 6.7e-6 at max |logit| 10.4 on lavapipe,
-//! Mesa 22.3, 2026-12-15, i.e. 155× inside the tolerance). The grid is tiny (40², padded to 48²
-//! inside the net) because lavapipe compiles every kernel on first use (about 50 s cold).
+//! Mesa 22.3, 2026-12-15, i.e. 155× inside the tolerance; 9.5e-6 in the unoptimised `wgpu-ci`
+//! profile, 2026-12-17). The grid is tiny (40², padded to 48² inside the net) because lavapipe
+//! compiles every kernel on first use (about 50 s cold, 114 s unoptimised).
 //!
-//! Run: `cargo test -p dogm-net --features wgpu --test wgpu -- --nocapture`.
+//! Run: `.ci/wgpu`, i.e. `cargo test --profile wgpu-ci -p dogm-net --features wgpu --test wgpu --
+//! --nocapture` (the profile keeps the cold build of burn's wgpu stack short; any profile works).
 
 #![cfg(feature = "wgpu")]
 

@@ -27,7 +27,7 @@ use dogm_core::corrector::Corrector;
 use dogm_core::dataset::NuScenes;
 use dogm_core::filter::config::FusionParams;
 use dogm_core::filter::fuse_grid;
-use dogm_core::filter::fusion::{fuse_cell_near, is_near, label_and_confidence};
+use dogm_core::filter::fusion::{fuse_cell, is_near, label_and_confidence};
 use dogm_core::filter::view::resample_probs;
 use dogm_core::grid::{CellState, GridFrame, NUM_STATES, argmax_planes_into, cell_vector};
 use labeler::Labeler;
@@ -84,6 +84,11 @@ pub struct Breakdown {
     pub c_min: f32,
     /// The fusion's distance threshold (m).
     pub d_min_m: f32,
+    /// The free → dynamic distance (m) and the confidence it needs beyond `d_min_m`
+    /// (`[dogm.fusion] dynamic_d_min_m`, `dynamic_far_c_min`; equal to `d_min_m`: Table I).
+    pub dynamic_d_min_m: f32,
+    /// See `dynamic_d_min_m`.
+    pub dynamic_far_c_min: f32,
 }
 
 #[derive(Default)]
@@ -92,7 +97,12 @@ struct Acc {
     baseline: ConfusionMatrix,
     network: ConfusionMatrix,
     fused: ConfusionMatrix,
+    perfect: ConfusionMatrix,
     groups: BTreeMap<(u8, u8, bool), GroupCounts>,
+}
+
+fn state(i: u8) -> CellState {
+    CellState::from_index(usize::from(i)).unwrap_or(CellState::Unknown)
 }
 
 /// Runs the baseline over `names` and scores the network `corrector` in the open loop (module
@@ -190,20 +200,15 @@ pub fn open_loop_breakdown(
                     g.network_confident[s_n.index()] += 1;
                 }
                 g.fused[usize::from(fused[c])] += 1;
+                // The perfect network: the ground truth as the answer, at confidence 1.
+                let perfect = fuse_cell(state(s.labels[c]), state(gt[c]), 1.0, d_meas[c], fusion);
+                acc.perfect.counts[usize::from(gt[c])][perfect.index()] += 1;
             }
         }
         on_scene(scene);
     }
-    let state = |i: u8| CellState::from_index(usize::from(i)).unwrap_or(CellState::Unknown);
-    let mut perfect = ConfusionMatrix {
-        frames: acc.keyframes,
-        ..ConfusionMatrix::default()
-    };
-    for (&(gt, base, near), g) in &acc.groups {
-        // The answer is the ground truth at confidence 1.
-        let fused = fuse_cell_near(state(base), state(gt), 1.0, near, fusion.c_min);
-        perfect.counts[usize::from(gt)][fused.index()] += g.cells;
-    }
+    let mut perfect = acc.perfect;
+    perfect.frames = acc.keyframes;
     Ok(Breakdown {
         keyframes: acc.keyframes,
         baseline: acc.baseline,
@@ -222,6 +227,8 @@ pub fn open_loop_breakdown(
             .collect(),
         c_min: fusion.c_min,
         d_min_m: fusion.d_min_m,
+        dynamic_d_min_m: fusion.dynamic_d_min_m,
+        dynamic_far_c_min: fusion.dynamic_far_c_min,
     })
 }
 
@@ -241,9 +248,17 @@ fn share(part: u64, whole: u64) -> String {
 pub fn breakdown_markdown(b: &Breakdown) -> String {
     use std::fmt::Write as _;
     let mut s = String::new();
+    let dynamic = if b.dynamic_d_min_m > b.d_min_m {
+        format!(
+            "; free → dynamic within {} m at c > {}",
+            b.dynamic_d_min_m, b.dynamic_far_c_min
+        )
+    } else {
+        String::new()
+    };
     let _ = writeln!(
         s,
-        "## Open-loop breakdown ({} keyframes; baseline map fixed, network on its input stack, Table I with d_min {} m, c_min {})\n",
+        "## Open-loop breakdown ({} keyframes; baseline map fixed, network on its input stack, Table I with d_min {} m, c_min {}{dynamic})\n",
         b.keyframes, b.d_min_m, b.c_min
     );
     let _ = writeln!(

@@ -321,6 +321,14 @@ pub struct FusionConfig {
     pub metric: DistanceMetric,
     /// Write-back strength β: a changed cell becomes clamp((1−β)·P + β·e_fused). Default 0.9.
     pub beta: f64,
+    /// [D] The NEAR distance (m) for a free cell the network calls *dynamic*, when it should
+    /// differ from `d_min_m` (which then only governs free → static). Absent (default): `d_min_m`,
+    /// Table I as printed. Must be ≥ `d_min_m`.
+    pub dynamic_d_min_m: Option<f64>,
+    /// [D] The confidence a free → dynamic change needs when the measurement is within
+    /// `dynamic_d_min_m` but not within `d_min_m`. Default 0 (the arg-max decides, as within
+    /// `d_min_m`).
+    pub dynamic_far_c_min: f64,
 }
 
 impl Default for FusionConfig {
@@ -331,6 +339,8 @@ impl Default for FusionConfig {
             near_rule: NearRule::Text,
             metric: DistanceMetric::Linf,
             beta: 0.9,
+            dynamic_d_min_m: None,
+            dynamic_far_c_min: 0.0,
         }
     }
 }
@@ -468,6 +478,17 @@ pub struct FusionParams {
     pub metric: DistanceMetric,
     /// β.
     pub beta: f32,
+    /// NEAR distance (m) for free → dynamic (≥ `d_min_m`; equal: Table I as printed).
+    pub dynamic_d_min_m: f32,
+    /// Confidence free → dynamic needs beyond `d_min_m` (within `dynamic_d_min_m`).
+    pub dynamic_far_c_min: f32,
+}
+
+impl FusionParams {
+    /// The radius within which `d_meas` must be exact: the larger NEAR distance.
+    pub fn stamp_radius_m(&self) -> f32 {
+        self.d_min_m.max(self.dynamic_d_min_m).max(0.0)
+    }
 }
 
 impl Default for FusionParams {
@@ -478,6 +499,8 @@ impl Default for FusionParams {
             near_rule: NearRule::Text,
             metric: DistanceMetric::Linf,
             beta: 0.9,
+            dynamic_d_min_m: 0.5,
+            dynamic_far_c_min: 0.0,
         }
     }
 }
@@ -742,12 +765,26 @@ impl FusionConfig {
         check_range("fusion.d_min_m", self.d_min_m, 0.0, 20.0)?;
         check_range("fusion.c_min", self.c_min, 0.0, 1.0)?;
         check_range("fusion.beta", self.beta, 0.0, 1.0)?;
+        check_range("fusion.dynamic_far_c_min", self.dynamic_far_c_min, 0.0, 1.0)?;
+        let dynamic_d_min_m = self.dynamic_d_min_m.unwrap_or(self.d_min_m);
+        check_range("fusion.dynamic_d_min_m", dynamic_d_min_m, 0.0, 20.0)?;
+        if dynamic_d_min_m < self.d_min_m {
+            return Err(invalid(
+                "fusion.dynamic_d_min_m",
+                format!(
+                    "{dynamic_d_min_m} m is below fusion.d_min_m = {} m (it may only widen NEAR for dynamic answers)",
+                    self.d_min_m
+                ),
+            ));
+        }
         Ok(FusionParams {
             d_min_m: self.d_min_m as f32,
             c_min: self.c_min as f32,
             near_rule: self.near_rule,
             metric: self.metric,
             beta: self.beta as f32,
+            dynamic_d_min_m: dynamic_d_min_m as f32,
+            dynamic_far_c_min: self.dynamic_far_c_min as f32,
         })
     }
 }
@@ -817,6 +854,33 @@ mod tests {
         assert_eq!(cfg.fusion.metric, DistanceMetric::L2);
         assert_eq!(cfg.ism.fov.len(), 1);
         assert_eq!(cfg.particles, ParticleConfig::default());
+        Ok(())
+    }
+
+    #[test]
+    fn dynamic_near_defaults_to_d_min_and_may_only_widen_it() -> Result<(), ConfigError> {
+        let f = FusionConfig {
+            d_min_m: 0.7,
+            ..FusionConfig::default()
+        };
+        let p = f.validate()?;
+        assert_eq!((p.dynamic_d_min_m, p.stamp_radius_m()), (0.7, 0.7));
+        let wide = FusionConfig {
+            dynamic_d_min_m: Some(1.5),
+            ..f.clone()
+        }
+        .validate()?;
+        assert_eq!(wide.stamp_radius_m(), 1.5);
+        let narrow = FusionConfig {
+            dynamic_d_min_m: Some(0.3),
+            ..f
+        };
+        let err = narrow.validate().err().map(|e| e.to_string());
+        assert!(
+            err.as_deref()
+                .is_some_and(|m| m.contains("dynamic_d_min_m") && m.contains("0.7")),
+            "{err:?}"
+        );
         Ok(())
     }
 

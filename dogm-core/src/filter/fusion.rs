@@ -12,6 +12,12 @@
 //! ([`NearRule::Table`], the literal table). Occupancy is never removed; S ↔ D flips need
 //! confidence; free → occupied needs a nearby measurement.
 //!
+//! One extension [D], off by default: for `s_G = F, s_N = D` NEAR may use a wider distance
+//! `dynamic_d_min` ≥ `d_min`, and a cell NEAR only under that wider distance also needs
+//! `c > dynamic_far_c_min`. It lets confident dynamic answers reach further from a detection
+//! (moving objects are larger than a detection's neighbourhood) without widening free → static,
+//! whose answers accumulate as static occupancy over the cycles.
+//!
 //! [`write_back`] turns the fused labels into the filter's next prior: a cell whose label changed
 //! becomes `clamp((1−β)·P + β·e_fused)`; cells newly labelled dynamic are reported so the particle
 //! filter gives them unassociated births (spec §7).
@@ -21,16 +27,33 @@ use crate::filter::bayes::clamp_normalise;
 use crate::filter::config::{FusionParams, NearRule};
 use crate::grid::{CellState, NUM_STATES, argmax_state, cell_vector};
 
-/// NEAR(d) under the configured reading.
+/// NEAR(d) under the configured reading, at distance `d_min_m`.
 #[inline]
-pub fn is_near(d_meas_m: f32, p: &FusionParams) -> bool {
-    match p.near_rule {
-        NearRule::Text => d_meas_m <= p.d_min_m,
-        NearRule::Table => d_meas_m > p.d_min_m,
+fn near_within(d_meas_m: f32, d_min_m: f32, rule: NearRule) -> bool {
+    match rule {
+        NearRule::Text => d_meas_m <= d_min_m,
+        NearRule::Table => d_meas_m > d_min_m,
     }
 }
 
-/// Table I for one cell, with `d_meas` read through [`is_near`].
+/// NEAR(d) under the configured reading (Table I's, at `d_min`).
+#[inline]
+pub fn is_near(d_meas_m: f32, p: &FusionParams) -> bool {
+    near_within(d_meas_m, p.d_min_m, p.near_rule)
+}
+
+/// NEAR for a free cell the network calls dynamic at confidence `confidence`: [`is_near`], or
+/// within `dynamic_d_min` with `c > dynamic_far_c_min` (module doc; equal to [`is_near`] with the
+/// default parameters).
+#[inline]
+pub fn is_near_dynamic(d_meas_m: f32, confidence: f32, p: &FusionParams) -> bool {
+    is_near(d_meas_m, p)
+        || (near_within(d_meas_m, p.dynamic_d_min_m, p.near_rule)
+            && confidence > p.dynamic_far_c_min)
+}
+
+/// Table I for one cell, with `d_meas` read through [`is_near`] (free → static) and
+/// [`is_near_dynamic`] (free → dynamic).
 #[inline]
 pub fn fuse_cell(
     s_g: CellState,
@@ -39,13 +62,16 @@ pub fn fuse_cell(
     d_meas_m: f32,
     p: &FusionParams,
 ) -> CellState {
-    fuse_cell_near(s_g, s_n, confidence, is_near(d_meas_m, p), p.c_min)
+    let near = match s_n {
+        CellState::Dynamic => is_near_dynamic(d_meas_m, confidence, p),
+        _ => is_near(d_meas_m, p),
+    };
+    fuse_cell_near(s_g, s_n, confidence, near, p.c_min)
 }
 
-/// Table I for one cell with NEAR already decided (for callers that know it per cell class,
-/// e.g. the evaluator's open-loop breakdown).
+/// Table I for one cell with NEAR already decided for this answer `s_n`.
 #[inline]
-pub fn fuse_cell_near(
+fn fuse_cell_near(
     s_g: CellState,
     s_n: CellState,
     confidence: f32,
@@ -56,16 +82,9 @@ pub fn fuse_cell_near(
     match (s_g, s_n) {
         (Unknown, _) => Unknown,
         (Free, Unknown | Free) => Free,
-        (Free, Static) => {
+        (Free, Static | Dynamic) => {
             if near {
-                Static
-            } else {
-                Free
-            }
-        }
-        (Free, Dynamic) => {
-            if near {
-                Dynamic
+                s_n
             } else {
                 Free
             }

@@ -168,8 +168,8 @@ impl MeasurementGrid {
     }
 
     /// Distance from each cell centre to the nearest current detection (m, in the configured
-    /// metric). Exact up to the fusion's `d_min_m` (and beyond, within that radius's bounding
-    /// box); `+∞` farther away.
+    /// metric). Exact up to the fusion's larger NEAR distance ([`FusionParams::stamp_radius_m`];
+    /// and beyond, within that radius's bounding box); `+∞` farther away.
     pub fn d_meas_m(&self) -> &[f32] {
         &self.d_meas_m
     }
@@ -951,7 +951,7 @@ impl Ism {
     ) {
         let res = self.spec.resolution_m;
         let side = self.spec.side() as i64;
-        let radius = fusion.d_min_m.max(0.0);
+        let radius = fusion.stamp_radius_m();
         for g in dets {
             let ix0 = (((g.pos_m[0] - radius) / res).floor() as i64).max(0);
             let ix1 = (((g.pos_m[0] + radius) / res).floor() as i64).min(side - 1);
