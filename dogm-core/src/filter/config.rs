@@ -323,7 +323,8 @@ pub struct FusionConfig {
     pub beta: f64,
     /// [D] The NEAR distance (m) for a free cell the network calls *dynamic*, when it should
     /// differ from `d_min_m` (which then only governs free → static). Absent (default): `d_min_m`,
-    /// Table I as printed. Must be ≥ `d_min_m`.
+    /// Table I as printed. Must be ≥ `d_min_m`; a wider one needs `near_rule = "text"` (under
+    /// the literal table's `d > d_min` it could not widen anything).
     pub dynamic_d_min_m: Option<f64>,
     /// [D] The confidence a free → dynamic change needs when the measurement is within
     /// `dynamic_d_min_m` but not within `d_min_m`. Default 0 (the arg-max decides, as within
@@ -777,6 +778,13 @@ impl FusionConfig {
                 ),
             ));
         }
+        if dynamic_d_min_m > self.d_min_m && self.near_rule == NearRule::Table {
+            return Err(invalid(
+                "fusion.dynamic_d_min_m",
+                "a wider NEAR for dynamic answers needs near_rule = \"text\" (NEAR = d ≤ d_min); \
+                 with \"table\" (NEAR = d > d_min) it would change nothing",
+            ));
+        }
         Ok(FusionParams {
             d_min_m: self.d_min_m as f32,
             c_min: self.c_min as f32,
@@ -879,6 +887,17 @@ mod tests {
         assert!(
             err.as_deref()
                 .is_some_and(|m| m.contains("dynamic_d_min_m") && m.contains("0.7")),
+            "{err:?}"
+        );
+        let table = FusionConfig {
+            dynamic_d_min_m: Some(1.5),
+            near_rule: NearRule::Table,
+            ..FusionConfig::default()
+        };
+        let err = table.validate().err().map(|e| e.to_string());
+        assert!(
+            err.as_deref()
+                .is_some_and(|m| m.contains("dynamic_d_min_m") && m.contains("near_rule")),
             "{err:?}"
         );
         Ok(())
