@@ -18,7 +18,6 @@ use dogm_core::error::CorrectorError;
 use dogm_core::grid::{GridFrame, GridSpec, NUM_STATES, argmax_planes_into};
 use dogm_core::input::CycleInput;
 use labeler::Labeler;
-use labeler::boxes::LabelBox;
 use labeler::drive::annotation_box;
 
 /// See the module doc.
@@ -28,7 +27,6 @@ pub struct OracleCorrector<'a> {
     /// The cycle being corrected: its ego pose and reference sample_data token.
     cycle: Option<(dogm_core::grid::EgoPose2, String)>,
     states: Vec<u8>,
-    boxes: Vec<LabelBox>,
 }
 
 impl<'a> OracleCorrector<'a> {
@@ -39,7 +37,6 @@ impl<'a> OracleCorrector<'a> {
             labeler,
             cycle: None,
             states: Vec::new(),
-            boxes: Vec::new(),
         }
     }
 }
@@ -75,13 +72,15 @@ impl Corrector for OracleCorrector<'_> {
         let annotations = boxes_at(self.db, token)
             .map_err(|e| CorrectorError(format!("oracle: boxes of sample_data {token}: {e}")))?;
         let frame = GridFrame::Ego { pose: *pose };
-        self.boxes.clear();
-        self.boxes
-            .extend(annotations.iter().map(|a| annotation_box(a).footprint));
         argmax_planes_into(stack, n, &mut self.states);
         let gt = self
             .labeler
-            .label_states_world(spec, &frame, &self.states, &self.boxes)
+            .label_states_world(
+                spec,
+                &frame,
+                &self.states,
+                annotations.iter().map(|a| annotation_box(a).footprint),
+            )
             .map_err(|e| CorrectorError(format!("oracle: labelling sample_data {token}: {e}")))?;
         probs_out.fill(0.0);
         for (c, &l) in gt.labels.iter().enumerate() {

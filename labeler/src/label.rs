@@ -164,16 +164,18 @@ impl Labeler {
     /// Labels hard states laid out in `frame` with boxes given in **world** coordinates (each
     /// converted with [`LabelBox::world_to_grid_frame`]): the one path from annotations to
     /// ground truth for the evaluator, the trainer's samples, the oracle and the binaries.
-    pub fn label_states_world<'b>(
+    /// Boxes may come borrowed or owned (`&LabelBox` or `LabelBox`), so callers that build them
+    /// per cycle need no buffer of their own.
+    pub fn label_states_world<B: std::borrow::Borrow<LabelBox>>(
         &self,
         spec: &GridSpec,
         frame: &GridFrame,
         states: &[u8],
-        world_boxes: impl IntoIterator<Item = &'b LabelBox>,
+        world_boxes: impl IntoIterator<Item = B>,
     ) -> Result<GtLabels, LabelError> {
         let boxes: Vec<LabelBox> = world_boxes
             .into_iter()
-            .map(|b| b.world_to_grid_frame(frame))
+            .map(|b| b.borrow().world_to_grid_frame(frame))
             .collect();
         self.label_states(spec, frame, states, &boxes)
     }

@@ -144,13 +144,12 @@ pub fn scene_samples(
             }
             let frame = GridFrame::Ego { pose: cycle.ego };
             let labels = current_labels(&stack, cells);
-            let world_boxes: Vec<_> = annotations
-                .iter()
-                .map(|a| annotation_box(a).footprint)
-                .collect();
-            let gt = ctx
-                .labeler
-                .label_states_world(&ctx.spec, &frame, &labels, &world_boxes)?;
+            let gt = ctx.labeler.label_states_world(
+                &ctx.spec,
+                &frame,
+                &labels,
+                annotations.iter().map(|a| annotation_box(a).footprint),
+            )?;
             // A keyframe with no observed cell (the first cycle of a segment, before any
             // evidence) carries no supervision: unknown never enters the loss.
             if gt.labels.iter().all(|&l| l == 0) {
