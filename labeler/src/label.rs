@@ -94,6 +94,19 @@ impl Labeler {
         states: &[u8],
         boxes: &[LabelBox],
     ) -> Result<GtLabels, LabelError> {
+        self.label_states_iter(spec, frame, states, boxes)
+    }
+
+    /// [`Self::label_states`] over any sequence of boxes (in the grid's frame), so that
+    /// [`Self::label_states_world`] converts each box as it is painted instead of collecting
+    /// the converted boxes first.
+    fn label_states_iter<B: std::borrow::Borrow<LabelBox>>(
+        &self,
+        spec: &GridSpec,
+        frame: &GridFrame,
+        states: &[u8],
+        boxes: impl IntoIterator<Item = B>,
+    ) -> Result<GtLabels, LabelError> {
         spec.validate()?;
         if states.len() != spec.cells() {
             return Err(LabelError::LabelCount {
@@ -109,13 +122,12 @@ impl Labeler {
         {
             return Err(LabelError::BadLabel { cell, value });
         }
-        let mut stats = LabelStats {
-            boxes_total: boxes.len(),
-            ..LabelStats::default()
-        };
+        let mut stats = LabelStats::default();
         // Class painted per cell by the boxes: 0 = none, else a CellState index (max wins).
         let mut paint = vec![0u8; states.len()];
-        for (index, b) in boxes.iter().enumerate() {
+        for (index, b) in boxes.into_iter().enumerate() {
+            let b = b.borrow();
+            stats.boxes_total += 1;
             if let Some(reason) = b.geometry_problem() {
                 return Err(LabelError::InvalidBox {
                     index,
@@ -173,11 +185,10 @@ impl Labeler {
         states: &[u8],
         world_boxes: impl IntoIterator<Item = B>,
     ) -> Result<GtLabels, LabelError> {
-        let boxes: Vec<LabelBox> = world_boxes
+        let boxes = world_boxes
             .into_iter()
-            .map(|b| b.borrow().world_to_grid_frame(frame))
-            .collect();
-        self.label_states(spec, frame, states, &boxes)
+            .map(|b| b.borrow().world_to_grid_frame(frame));
+        self.label_states_iter(spec, frame, states, boxes)
     }
 
     /// Labels a DOGMap (its argmax states) with boxes in the map's frame.
