@@ -241,6 +241,28 @@ pub enum GridFrame {
     },
 }
 
+impl GridFrame {
+    /// Cell of a **world** point in a grid of geometry `spec` laid out in this frame, `None`
+    /// outside: the area a map in this frame covers (world-aligned square for `World`, the
+    /// square rotated with the ego for `Ego`).
+    pub fn cell_of_world_point(
+        &self,
+        spec: &GridSpec,
+        x_world_m: f64,
+        y_world_m: f64,
+    ) -> Option<(usize, usize)> {
+        match self {
+            GridFrame::World { origin_cell } => {
+                spec.world_cell_of(*origin_cell, x_world_m, y_world_m)
+            }
+            GridFrame::Ego { pose } => {
+                let e = pose.ego_from_world(x_world_m, y_world_m);
+                spec.ego_cell_of(e[0] as f32, e[1] as f32)
+            }
+        }
+    }
+}
+
 /// A Dynamic Occupancy Grid Map: four probability planes (structure of arrays, channel-major)
 /// plus per-cell velocity moments from the particles.
 #[derive(Debug, Clone, PartialEq)]
@@ -361,6 +383,29 @@ mod tests {
         let mut buf = vec![7u8; 5];
         argmax_planes_into(&planes[..8], 2, &mut buf);
         assert_eq!(buf, vec![1, 3]);
+    }
+
+    #[test]
+    fn world_point_cells_follow_the_frame() -> Result<(), GridError> {
+        // 100 m grid: a point at ego (45, 45) of an ego turned by 45° lies at world (0, 63.6)
+        // from the ego, outside the world-aligned square but inside the ego-rotated one.
+        let g = GridSpec::new(100.0, 0.5)?;
+        let pose = EgoPose2 {
+            x_m: 10.0,
+            y_m: -20.0,
+            yaw_rad: std::f64::consts::FRAC_PI_4,
+        };
+        let p = pose.world_from_ego(45.0, 45.0);
+        let world = GridFrame::World {
+            origin_cell: g.origin_cell_for(pose.x_m, pose.y_m),
+        };
+        let ego = GridFrame::Ego { pose };
+        assert!(world.cell_of_world_point(&g, p[0], p[1]).is_none());
+        assert_eq!(ego.cell_of_world_point(&g, p[0], p[1]), Some((190, 190)));
+        // The ego itself sits in the central cell of both.
+        assert_eq!(world.cell_of_world_point(&g, 10.0, -20.0), Some((100, 100)));
+        assert_eq!(ego.cell_of_world_point(&g, 10.0, -20.0), Some((100, 100)));
+        Ok(())
     }
 
     #[test]

@@ -199,11 +199,75 @@ fn non_finite_input_is_an_error_not_a_panic() -> TestResult {
     let mut bad = front_cycle(1, EgoPose2::default(), &[]);
     bad.radars[0].sensor_world_m[0] = f64::NAN;
     assert!(dogm.step(&bad, &mut r, None).is_err());
+    // A pose so far out that grid indices would overflow.
+    let mut bad = front_cycle(1, EgoPose2::default(), &[]);
+    bad.ego.x_m = 1e300;
+    let e = dogm
+        .step(&bad, &mut r, None)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(e.contains("farther than"), "{e}");
     // Time going backwards.
     let back = front_cycle(-1, EgoPose2::default(), &[]);
     assert!(dogm.step(&back, &mut r, None).is_err());
     // The engine is still usable after rejected input.
     dogm.step(&front_cycle(2, EgoPose2::default(), &[]), &mut r, None)?;
+    Ok(())
+}
+
+/// Answers "static" everywhere with probability `self.0` (1: a valid answer).
+struct ScaledStatic(f32);
+
+impl Corrector for ScaledStatic {
+    fn history_len(&self) -> usize {
+        1
+    }
+    fn correct(
+        &mut self,
+        spec: &GridSpec,
+        _stack: &[f32],
+        out: &mut [f32],
+    ) -> Result<(), CorrectorError> {
+        let n = spec.cells();
+        out.fill(0.0);
+        out[2 * n..3 * n].fill(self.0);
+        Ok(())
+    }
+}
+
+#[test]
+fn bad_corrector_output_is_an_error_and_the_cycle_completes_uncorrected() -> TestResult {
+    let params = tiny_config().validate()?;
+    let mut plain = Dogm::new(tiny_grid(), params.clone())?;
+    let mut dogm = Dogm::new(tiny_grid(), params)?;
+    let (mut r_plain, mut r) = (rng(5), rng(5));
+    for (k, (scale, expect)) in [
+        (f32::NAN, "value NaN"),
+        (2.0, "sum to 2"),
+        (0.5, "sum to 0.5"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let input = front_cycle(k as i64, EgoPose2::default(), &[([2.0, 0.0], [1.0, 0.0])]);
+        plain.step(&input, &mut r_plain, None)?;
+        let e = dogm
+            .step(&input, &mut r, Some(&mut ScaledStatic(scale)))
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(e.contains(expect), "{k}: {e}");
+        // The rejected answer changed nothing: the cycle ran as an uncorrected one.
+        assert_eq!(dogm.map(), plain.map(), "cycle {k}");
+        assert_eq!(dogm.particles(), plain.particles(), "cycle {k}");
+        assert_eq!(dogm.cycles(), plain.cycles());
+    }
+    // A valid answer is accepted afterwards (and does change the map: static everywhere).
+    let input = front_cycle(3, EgoPose2::default(), &[([2.0, 0.0], [1.0, 0.0])]);
+    plain.step(&input, &mut r_plain, None)?;
+    dogm.step(&input, &mut r, Some(&mut ScaledStatic(1.0)))?;
+    assert_ne!(dogm.map(), plain.map());
     Ok(())
 }
 

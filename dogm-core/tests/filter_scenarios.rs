@@ -86,6 +86,60 @@ fn radial_car_becomes_dynamic_and_particles_learn_its_velocity() -> TestResult {
     Ok(())
 }
 
+/// Two radars with perpendicular lines of sight on one target (spec §7: with two or more radars
+/// seeing a cell, their range-rate likelihoods multiply): radar A at the origin looks along +x,
+/// radar B at (8, −8) looks along +y; the target near (8, 0) moves at (3, 3) m/s, so A measures
+/// its x and B its y component. Both constrain the particles, and the velocity is learnt in both
+/// axes within 6 cycles (measured: error 0.006 m/s). With only one radar's likelihood per cell
+/// (the rule before the product), the other component is left to the slower position evidence:
+/// 0.237 m/s after 6 cycles, still 0.112 m/s after 12 (same seed).
+#[test]
+fn two_radars_pin_down_both_velocity_components() -> TestResult {
+    let mut dogm = engine(ci_grid(), &DogmConfig::default())?;
+    let mut rng = rng(3);
+    let ego = EgoPose2::default();
+    let v = [3.0, 3.0];
+    let n_cycles = 6;
+    let at = |k: i64| {
+        let t_s = k as f64 * CYCLE_US as f64 * 1e-6;
+        [6.0 + v[0] * t_s, -1.5 + v[1] * t_s]
+    };
+    for k in 0..n_cycles {
+        let t = k * CYCLE_US;
+        let a = radar_at(&ego, [0.0, 0.0], 0.0, 0, t);
+        let b = radar_at(&ego, [8.0, -8.0], std::f64::consts::FRAC_PI_2, 1, t);
+        let c = at(k);
+        let points = [[c[0] - 0.4, c[1]], c, [c[0], c[1] - 0.4]];
+        let mut detections = Vec::new();
+        for (view, radar) in [&a, &b].into_iter().enumerate() {
+            for p in points {
+                detections.push(det(p, radar.sensor_world_m, v, view as u16));
+            }
+        }
+        let input = CycleInput {
+            timestamp_us: t,
+            ego,
+            radars: vec![a, b],
+            detections,
+            ..Default::default()
+        };
+        dogm.step(&input, &mut rng, None)?;
+    }
+    let (mean, n) = particle_mean_velocity(&dogm, at(n_cycles - 1), 1.0);
+    let err = (mean[0] - v[0]).hypot(mean[1] - v[1]);
+    eprintln!(
+        "two radars: mean particle velocity ({:.3}, {:.3}) m/s, error {err:.3} m/s over {n} \
+         particles after {n_cycles} cycles",
+        mean[0], mean[1]
+    );
+    assert!(n > 100, "only {n} particles on the target");
+    assert!(
+        err <= 0.1,
+        "mean particle velocity {mean:?}, error {err:.3} m/s"
+    );
+    Ok(())
+}
+
 #[test]
 fn wall_stays_static() -> TestResult {
     let mut dogm = engine(ci_grid(), &DogmConfig::default())?;

@@ -13,6 +13,9 @@
 //! Writing is atomic at directory level: everything is written and fsynced into a temp
 //! directory beside `DIR`, which is then renamed onto `DIR` (an existing `DIR` is first renamed
 //! aside and removed afterwards), so a reader sees the old or the new checkpoint, never a mix.
+//! Overwriting takes two renames (std has no atomic directory exchange): a crash between them
+//! leaves no `DIR`, the old checkpoint survives as `.DIR.old-*` beside it. Removing the old copy
+//! is best-effort: a failure there is logged and the new checkpoint stands.
 //!
 //! Loading ([`load_checkpoint`]) verifies the format version, the SHA-256 of the weight file,
 //! and — with [`load_checkpoint_for`] — that the grid and K match the run, listing every
@@ -425,8 +428,12 @@ pub fn save_checkpoint(
             source,
         });
     }
-    if had_old {
-        fs::remove_dir_all(&old).map_err(io_err(&old))?;
+    if had_old && let Err(e) = fs::remove_dir_all(&old) {
+        tracing::warn!(
+            "checkpoint {} written; could not remove the old copy {}: {e}",
+            dir.display(),
+            old.display()
+        );
     }
     fs::File::open(&parent)
         .and_then(|f| f.sync_all())

@@ -1,10 +1,8 @@
-//! The `[net]` section of a run config: network architecture, loss, backend.
+//! The `[net]` section of a run config: network architecture and loss. The backend and the seed
+//! of a training run are the trainer's (`[train] device`, `[train] seed`); the inference binaries
+//! take `--device`.
 //!
 //! ```toml
-//! [net]
-//! device = "flex"          # flex | ndarray | wgpu (the latter two are cargo features)
-//! seed = 42
-//!
 //! [net.arch]
 //! history_len = 4          # K maps → 4·K input channels
 //! base_width = 32
@@ -27,36 +25,18 @@ use dogm_core::error::ConfigError;
 use serde::{Deserialize, Serialize};
 
 /// The `[net]` section.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct NetConfig {
-    /// Backend name, parsed by [`crate::device::DeviceChoice`]. Default `"flex"`.
-    pub device: String,
-    /// Seed of the device RNG (weight init, dropout) and of the crop sampler. Default 42.
-    pub seed: u64,
     /// Network architecture (`[net.arch]`).
     pub arch: ArchConfig,
     /// Loss (`[net.loss]`).
     pub loss: LossConfig,
 }
 
-impl Default for NetConfig {
-    fn default() -> Self {
-        NetConfig {
-            device: "flex".to_owned(),
-            seed: 42,
-            arch: ArchConfig::default(),
-            loss: LossConfig::default(),
-        }
-    }
-}
-
 impl NetConfig {
-    /// Checks every field (device name included).
+    /// Checks every field.
     pub fn validate(&self) -> Result<(), ConfigError> {
-        self.device
-            .parse::<crate::device::DeviceChoice>()
-            .map_err(|e| invalid("net.device", e.to_string()))?;
         self.arch.validate()?;
         self.loss.validate()
     }
@@ -324,10 +304,9 @@ mod tests {
 
     #[test]
     fn nested_tables_parse() -> Result<(), ConfigError> {
-        let text = "[net]\nseed = 7\n[net.arch]\nbase_width = 8\nstem = \"none\"\n\
+        let text = "[net.arch]\nbase_width = 8\nstem = \"none\"\n\
                     [net.loss]\nweighting = \"inverse\"\n";
         let cfg: NetConfig = ConfigFile::parse(text, Path::new("x.toml"))?.section("net")?;
-        assert_eq!(cfg.seed, 7);
         assert_eq!(cfg.arch.base_width, 8);
         assert_eq!(cfg.arch.stem, Stem::None);
         assert_eq!(cfg.loss.weighting, WeightScheme::Inverse);
@@ -354,16 +333,18 @@ mod tests {
             .unwrap_or_default();
         assert!(msg.contains("net.arch.dropout"), "{msg}");
 
-        let cfg = NetConfig {
-            device: "tpu".into(),
-            ..NetConfig::default()
-        };
-        let msg = cfg
-            .validate()
-            .err()
-            .map(|e| e.to_string())
-            .unwrap_or_default();
-        assert!(msg.contains("net.device") && msg.contains("tpu"), "{msg}");
+        // The backend and seed are the trainer's: `[net] seed` / `device` (read by nothing in
+        // earlier versions) are unknown keys now, not silently ignored.
+        for key in ["seed = 7", "device = \"flex\""] {
+            let f = ConfigFile::parse(&format!("[net]\n{key}\n"), Path::new("x.toml"))?;
+            let msg = f
+                .section::<NetConfig>("net")
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
+            let name = key.split(' ').next().unwrap_or_default();
+            assert!(msg.contains(name), "{key}: {msg}");
+        }
         Ok(())
     }
 

@@ -186,9 +186,12 @@ impl DogmUNet {
     /// BatchNorm is returned unchanged.
     pub fn fold_batch_norm(self) -> Self {
         let mut m = self;
-        if let (Some(conv), Some(bn)) = (m.stem.take(), m.stem_bn.take()) {
-            m.stem = Some(fold_conv_bn(conv, &bn));
-        }
+        // Both `take`s run before the match: a stem without BatchNorm (`norm = none`, or a model
+        // folded before) must be put back, not dropped.
+        m.stem = match (m.stem.take(), m.stem_bn.take()) {
+            (Some(conv), Some(bn)) => Some(fold_conv_bn(conv, &bn)),
+            (stem, _) => stem,
+        };
         let fold_dc = |d: DoubleConv| -> DoubleConv {
             let DoubleConv {
                 conv1,

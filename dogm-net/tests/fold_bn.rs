@@ -70,6 +70,12 @@ fn folded_batch_norm_gives_the_same_logits() -> TestResult {
             "{stem:?}: max |diff| {diff} (max |logit| {scale})"
         );
 
+        // Folding a model without BatchNorm (here: the folded one) changes nothing; the
+        // strided stem, a convolution without BatchNorm now, must survive it.
+        let twice = folded.clone().fold_batch_norm();
+        assert_eq!(twice.stem.is_some(), folded.stem.is_some(), "{stem:?}");
+        assert_eq!(twice.logits_host(&inputs, 2, side, &dev)?, got, "{stem:?}");
+
         // The BatchNorms matter: dropping them without folding changes the logits a lot.
         let dropped = drop_batch_norms(model.clone()).logits_host(&inputs, 2, side, &dev)?;
         let sensitivity = max_abs_diff(&reference, &dropped);

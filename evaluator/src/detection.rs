@@ -5,9 +5,10 @@
 //! world frame with a score). Rows:
 //! - **Table III, per class** (car, truck, bicycle, motorcycle, adult by default): GT objects of
 //!   the class's categories that are *dynamic* (speed `>` `dynamic_speed_mps`; NaN speed per
-//!   `nan_velocity`) and whose centre lies inside the ego-centred square grid
-//!   (`GridSpec::ego_cell_of` of the centre in the flat ego frame of the keyframe). Predictions
-//!   inside the grid are candidates; with `prediction_classes = every_class` every prediction is a
+//!   `nan_velocity`) and whose centre lies inside the keyframe's map (the square its cells
+//!   cover, in the map's own frame: `GridFrame::cell_of_world_point`; the filter's maps are
+//!   world-aligned, so the square does not turn with the ego and Table III covers exactly the
+//!   cells of Table II). Predictions inside the map are candidates; with `prediction_classes = every_class` every prediction is a
 //!   candidate for every class (the DOGM's objects have no class), so per-class precision is low by
 //!   construction. AP = mean of the devkit AP over `dist_ths_m`; mAP = mean over classes.
 //! - **all dynamic** (class-agnostic): GT = every dynamic object of any configured class, all
@@ -25,7 +26,7 @@
 
 use std::collections::BTreeSet;
 
-use dogm_core::grid::{EgoPose2, GridSpec};
+use dogm_core::grid::{EgoPose2, GridFrame, GridSpec};
 use labeler::{LabelBox, NanVelocity};
 use serde::{Deserialize, Serialize};
 
@@ -66,8 +67,10 @@ pub struct PredObject {
 pub struct SampleDetections {
     /// nuScenes sample token of the keyframe.
     pub sample_token: String,
-    /// Flat ego pose at the keyframe (defines the evaluation square).
+    /// Flat ego pose at the keyframe.
     pub ego: EgoPose2,
+    /// Frame of the keyframe's map: the square its cells cover is the evaluation area.
+    pub frame: GridFrame,
     /// All annotations of the keyframe (racks included; filters are applied here).
     pub gt: Vec<GtObject>,
     /// The method's predictions at the keyframe.
@@ -135,9 +138,8 @@ fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
     (n > 0).then(|| s / n as f64)
 }
 
-fn in_grid(spec: &GridSpec, ego: &EgoPose2, xy: [f64; 2]) -> bool {
-    let e = ego.ego_from_world(xy[0], xy[1]);
-    spec.ego_cell_of(e[0] as f32, e[1] as f32).is_some()
+fn in_grid(spec: &GridSpec, frame: &GridFrame, xy: [f64; 2]) -> bool {
+    frame.cell_of_world_point(spec, xy[0], xy[1]).is_some()
 }
 
 /// Whether a GT speed counts as dynamic (`None`: the object is ignored entirely).
@@ -211,7 +213,7 @@ fn points_for_row(
                 (SpeedFilter::Dynamic, Some(d)) => d,
                 (SpeedFilter::Any, Some(_)) => true,
             };
-            if !keep_speed || !in_grid(spec, &s.ego, b.center_m) {
+            if !keep_speed || !in_grid(spec, &s.frame, b.center_m) {
                 continue;
             }
             if cfg.drop_gt_without_points && g.num_pts == Some(0) {
@@ -226,7 +228,7 @@ fn points_for_row(
             });
         }
         for p in &s.preds {
-            if !in_grid(spec, &s.ego, p.center_m) {
+            if !in_grid(spec, &s.frame, p.center_m) {
                 continue;
             }
             if cfg.prediction_classes == PredictionClasses::Labelled

@@ -67,11 +67,11 @@ pub struct SceneGt {
 pub struct KeyframeRun {
     /// nuScenes sample token of the keyframe.
     pub sample_token: String,
-    /// Flat ego pose of the cycle (world frame); the baseline's defines the detection square.
+    /// Flat ego pose of the cycle (world frame).
     pub ego: EgoPose2,
     /// Grid geometry of the map.
     pub spec: GridSpec,
-    /// Frame of the map's cells.
+    /// Frame of the map's cells; the baseline's defines the detection area (Tables III/IV).
     pub frame: GridFrame,
     /// Hard labels (`DogMap::argmax_states`).
     pub labels: Vec<u8>,
@@ -216,6 +216,7 @@ where
                 acc.samples.push(SampleDetections {
                     sample_token: kf.sample_token.clone(),
                     ego: base.ego,
+                    frame: base.frame,
                     gt: kf.objects.clone(),
                     preds: r.objects.clone(),
                 });

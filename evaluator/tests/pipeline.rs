@@ -200,6 +200,36 @@ fn tables_match_the_hand_derivation() -> R {
 }
 
 #[test]
+fn detection_area_is_the_maps_square_even_when_the_ego_turns() -> R {
+    // Ego at the origin heading 45°; the map stays world-aligned (|x|, |y| < 4 m). A moving car
+    // at ego (3, 3) = world (0, 4.24) lies inside the square turned with the ego but outside the
+    // map: no prediction can ever exist there, so it must not count as GT. The one at world
+    // (3, -3) = ego (0, -4.24) is on the map, outside the turned square: it counts.
+    let yaw = std::f64::consts::FRAC_PI_4;
+    let ego = EgoPose2 {
+        x_m: 0.0,
+        y_m: 0.0,
+        yaw_rad: yaw,
+    };
+    let off_map = ego.world_from_ego(3.0, 3.0);
+    let mut sc = scene();
+    sc.keyframes[0].objects = vec![
+        obj("vehicle.car", off_map[0], off_map[1], 3.0, Some(10)),
+        obj("vehicle.car", 3.0, -3.0, 3.0, Some(10)),
+    ];
+    let res = evaluate(&setup(), &[sc], false, |_, _| -> Result<_, RunError> {
+        let mut r = baseline_run();
+        r.ego = ego;
+        r.objects = vec![pred(3.0, -3.0, 0.9)];
+        Ok(vec![r])
+    })?;
+    let car = &res.methods[0].detection.classes[0];
+    assert_eq!((car.name.as_str(), car.n_gt, car.n_pred), ("car", 1, 1));
+    assert_eq!((car.tp, car.recall), (1, Some(1.0)));
+    Ok(())
+}
+
+#[test]
 fn nan_velocity_policy_moves_the_truck_into_table_three() -> R {
     let mut s = setup();
     s.eval.nan_velocity = labeler::NanVelocity::Dynamic;

@@ -143,8 +143,11 @@ pub fn cell_center_m(spec: &GridSpec, frame: &GridFrame, ix: usize, iy: usize) -
     match frame {
         GridFrame::World { origin_cell } => spec.world_cell_center_m(*origin_cell, ix, iy),
         GridFrame::Ego { .. } => {
-            let [x, y] = spec.ego_cell_center_m(ix, iy);
-            [f64::from(x), f64::from(y)]
+            // In f64 like the world frame (`GridSpec::ego_cell_center_m` rounds to f32, ~1e-6 m
+            // off on a 100 m grid, far more than the inclusive-face tolerance).
+            let r = f64::from(spec.resolution_m);
+            let h = f64::from(spec.half_extent_m());
+            [(ix as f64 + 0.5) * r - h, (iy as f64 + 0.5) * r - h]
         }
     }
 }
@@ -259,6 +262,21 @@ mod tests {
         let r = bx(0.0, 0.0, FRAC_PI_2, 4.0, 2.0);
         assert!(r.contains([1.0, 2.0]) && r.contains([-1.0, -2.0]));
         assert!(!r.contains([1.0 + 1e-6, 0.0]));
+    }
+
+    #[test]
+    fn ego_view_faces_through_cell_centres_count_on_the_paper_grid()
+    -> Result<(), Box<dyn std::error::Error>> {
+        // 100 m at 0.2 m: cell ix = 0 is centred at x = −49.9; a 1 m box centred at −49.4 has
+        // its rear face exactly there. (Computed in f32 that centre is −49.9000015 m.)
+        let spec = GridSpec::new(100.0, 0.2)?;
+        let frame = GridFrame::Ego {
+            pose: EgoPose2::default(),
+        };
+        let b = bx(-49.4, 0.1, 0.0, 1.0, 1.0);
+        let cells = cells_in_box(&spec, &frame, &b);
+        assert!(cells.contains(&spec.index(0, 250)), "{cells:?}");
+        Ok(())
     }
 
     #[test]

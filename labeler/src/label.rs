@@ -10,7 +10,8 @@
 //!
 //! Cells covered by a static and a dynamic box become dynamic (the result does not depend on box
 //! order). Cells outside every labelled box keep their state, except dynamic cells when
-//! [`LabelerConfig::dynamic_outside_boxes`] is `static`.
+//! [`LabelerConfig::dynamic_outside_boxes`] is `static`; cells under a labelled box that
+//! `nan_velocity = "ignore"` skips keep their state in any case (the box changes no cell).
 
 use dogm_core::grid::{CellState, DogMap, GridFrame, GridSpec, NUM_STATES};
 use serde::{Deserialize, Serialize};
@@ -18,6 +19,10 @@ use serde::{Deserialize, Serialize};
 use crate::boxes::{LabelBox, cells_in_box};
 use crate::config::{LabelerConfig, NanVelocity, OutsideDynamic};
 use crate::error::LabelError;
+
+/// Paint value of cells covered only by boxes that `nan_velocity = "ignore"` skips (the free
+/// index: boxes paint static or dynamic only, so it cannot clash with a class).
+const KEEP: u8 = CellState::Free as u8;
 
 /// Counts of what one labelling call did (written beside every GT file).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -123,7 +128,8 @@ impl Labeler {
             return Err(LabelError::BadLabel { cell, value });
         }
         let mut stats = LabelStats::default();
-        // Class painted per cell by the boxes: 0 = none, else a CellState index (max wins).
+        // Class painted per cell by the boxes: 0 = none, `KEEP` = only ignored boxes, else a
+        // CellState index (static or dynamic; max wins).
         let mut paint = vec![0u8; states.len()];
         for (index, b) in boxes.into_iter().enumerate() {
             let b = b.borrow();
@@ -139,6 +145,13 @@ impl Labeler {
                 stats.boxes_nan_speed += 1;
             }
             let Some(state) = self.box_state(b) else {
+                if self.cfg.labels_category(&b.category) {
+                    // A labelled box skipped by `nan_velocity = "ignore"` changes no cell: mark
+                    // its cells so that the outside-every-box rule leaves them alone too.
+                    for c in cells_in_box(spec, frame, b) {
+                        paint[c] = paint[c].max(KEEP);
+                    }
+                }
                 continue;
             };
             stats.boxes_applied += 1;
@@ -156,13 +169,15 @@ impl Labeler {
         for (c, out) in labels.iter_mut().enumerate() {
             let s = states[c];
             if s == unknown {
-                if paint[c] != 0 {
+                if paint[c] > KEEP {
                     stats.cells_unknown_in_boxes += 1;
                 }
                 continue;
             }
-            if paint[c] != 0 {
+            if paint[c] > KEEP {
                 *out = paint[c];
+            } else if paint[c] == KEEP {
+                // Only under ignored boxes: unchanged.
             } else if s == dynamic && self.cfg.dynamic_outside_boxes == OutsideDynamic::Static {
                 *out = CellState::Static as u8;
             }

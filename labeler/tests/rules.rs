@@ -209,10 +209,11 @@ fn nan_velocity_policy() -> R {
         run(with(NanVelocity::Dynamic), &nan_box)?,
         rows(&EXPECT_DYNAMIC)
     );
-    assert_eq!(
-        run(with(NanVelocity::Ignore), &nan_box)?,
-        rows(&EXPECT_NO_BOX)
-    );
+    // Ignored: the box changes no cell — its dynamic cells (4,3), (5,4) stay dynamic instead of
+    // falling under the outside-every-box rule; (1,6), outside every box, still turns static.
+    let mut ignored = rows(&INPUT);
+    ignored[6] = "FSFFFFFU".to_owned();
+    assert_eq!(run(with(NanVelocity::Ignore), &nan_box)?, ignored);
     let out = Labeler::new(with(NanVelocity::Ignore))?.label_states(
         &spec()?,
         &ego_frame(),

@@ -82,6 +82,10 @@ fn invalid(key: &str, message: impl Into<String>) -> ConfigError {
     }
 }
 
+/// Longest accepted segment (s): an hour, far beyond any scene (nuScenes: 20 s), so that a typo
+/// cannot overflow the µs arithmetic of the segment split.
+pub const MAX_STAGE_S: f64 = 3600.0;
+
 impl TrainConfig {
     /// Checks every value; the error names the key.
     pub fn validate(&self) -> Result<(), ConfigError> {
@@ -89,10 +93,13 @@ impl TrainConfig {
             return Err(invalid("stages_s", "needs at least one stage"));
         }
         for (i, s) in self.stages_s.iter().enumerate() {
-            if !(s.is_finite() && *s > 0.0) {
+            if !(s.is_finite() && *s > 0.0 && *s <= MAX_STAGE_S) {
                 return Err(invalid(
                     "stages_s",
-                    format!("stage {} has length {s} s; lengths must be positive", i + 1),
+                    format!(
+                        "stage {} has length {s} s; lengths must be positive and at most {MAX_STAGE_S} s",
+                        i + 1
+                    ),
                 ));
             }
         }
@@ -171,6 +178,10 @@ mod tests {
             },
             TrainConfig {
                 stages_s: vec![-1.0, 2.0],
+                ..TrainConfig::default()
+            },
+            TrainConfig {
+                stages_s: vec![2.0, 1e13],
                 ..TrainConfig::default()
             },
             TrainConfig {

@@ -1,5 +1,7 @@
 //! Training samples and the experience-replay buffer across stages.
 
+use std::collections::BTreeMap;
+
 use rand::Rng;
 use rand::seq::SliceRandom;
 
@@ -25,14 +27,23 @@ pub struct ReplayBuffer {
 }
 
 impl ReplayBuffer {
-    /// Adds a new stage's samples. Before that, the samples already held are thinned to
-    /// `ceil(keep · n)` by a seeded shuffle, so a stage's share after `j` later stages is
-    /// `keep^j` (keep = 1 keeps everything, keep = 0 trains on the newest stage alone).
+    /// Adds a new stage's samples. Before that, each earlier stage's samples are thinned to
+    /// `ceil(keep · n_stage)` by a seeded shuffle (stage by stage, in stage order), so a stage's
+    /// share after `j` later stages is `keep^j`, rounded up (keep = 1 keeps everything, keep = 0
+    /// trains on the newest stage alone).
     pub fn add_stage<R: Rng>(&mut self, new: Vec<Sample>, keep: f64, rng: &mut R) {
-        let n_keep = (keep.clamp(0.0, 1.0) * self.samples.len() as f64).ceil() as usize;
-        if n_keep < self.samples.len() {
-            self.samples.shuffle(rng);
-            self.samples.truncate(n_keep);
+        let keep = keep.clamp(0.0, 1.0);
+        if keep < 1.0 && !self.samples.is_empty() {
+            let mut by_stage: BTreeMap<usize, Vec<Sample>> = BTreeMap::new();
+            for s in self.samples.drain(..) {
+                by_stage.entry(s.stage).or_default().push(s);
+            }
+            for (_, mut group) in by_stage {
+                let n_keep = (keep * group.len() as f64).ceil() as usize;
+                group.shuffle(rng);
+                group.truncate(n_keep);
+                self.samples.extend(group);
+            }
             // Restore a stable order (stage, scene, time) so epochs do not depend on history.
             self.samples.sort_by(|a, b| {
                 (a.stage, &a.scene, a.timestamp_us).cmp(&(b.stage, &b.scene, b.timestamp_us))
@@ -99,5 +110,20 @@ mod tests {
         b.add_stage(samples(3, 4), 0.0, &mut rng);
         assert_eq!(b.len(), 4);
         assert_eq!(b.label_counts(), [1, 1, 1, 1]);
+    }
+
+    #[test]
+    fn every_earlier_stage_keeps_its_own_share() {
+        // Stages of 10 and 2 samples, keep ½: exactly 5 and 1 survive the next stage (thinning
+        // the mixed buffer could drop the small stage entirely).
+        for seed in 0..20 {
+            let mut rng = rand_pcg::Pcg64::seed_from_u64(seed);
+            let mut b = ReplayBuffer::default();
+            b.add_stage(samples(1, 10), 0.5, &mut rng);
+            b.add_stage(samples(2, 2), 0.5, &mut rng);
+            b.add_stage(samples(3, 6), 0.5, &mut rng);
+            let count = |st| b.samples().iter().filter(|s| s.stage == st).count();
+            assert_eq!((count(1), count(2), count(3)), (3, 1, 6), "seed {seed}");
+        }
     }
 }

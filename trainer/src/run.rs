@@ -283,6 +283,9 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
     if setup.train.max_val_scenes > 0 {
         val_names.truncate(setup.train.max_val_scenes);
     }
+    // Everything else that can reject the config before the run directory is written.
+    let labeler = Labeler::new(setup.labeler.clone())?;
+    let device = setup.device.device()?;
     let mut progress = prepare_run_dir(&out_dir, setup, opts)?;
     if progress.stages.len() == setup.train.stages_s.len() {
         if opts.progress {
@@ -294,8 +297,6 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
         }
         return Ok(RunSummary { out_dir, progress });
     }
-    let labeler = Labeler::new(setup.labeler.clone())?;
-    let device = setup.device.device()?;
     let cycle_cfg = setup.dataset.cycle_config();
     let k = setup.net.arch.history_len;
     let ctx = GenContext {
@@ -467,7 +468,14 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
                 }
             }
             ep_bar.finish_and_clear();
-            last_loss = loss_sum / n_batches.max(1) as f64;
+            if n_batches == 0 {
+                // Not a loss of 0: nothing was trained (every crop held only unknown cells).
+                return Err(TrainError::Data(format!(
+                    "stage {stage}, epoch {epoch}: every batch was skipped because no cell has a \
+                     known label (all unknown); nothing to train on"
+                )));
+            }
+            last_loss = loss_sum / n_batches as f64;
             let secs = t_epoch.elapsed().as_secs_f64();
             log.train_row(
                 stage,

@@ -10,7 +10,7 @@ pub fn segment_ranges(timestamps_us: &[i64], segment_s: f64) -> Vec<std::ops::Ra
     };
     let seg_us = (segment_s * 1e6).round().max(1.0) as i64;
     let mut start = 0;
-    let mut boundary = t0 + seg_us;
+    let mut boundary = t0.saturating_add(seg_us);
     for (i, &t) in timestamps_us.iter().enumerate() {
         if t >= boundary {
             if i > start {
@@ -18,7 +18,7 @@ pub fn segment_ranges(timestamps_us: &[i64], segment_s: f64) -> Vec<std::ops::Ra
             }
             start = i;
             while t >= boundary {
-                boundary += seg_us;
+                boundary = boundary.saturating_add(seg_us);
             }
         }
     }
@@ -47,5 +47,13 @@ mod tests {
         let ts: Vec<i64> = (0..260).map(|i| i * 76_923).collect();
         assert_eq!(segment_ranges(&ts, 20.0), vec![0..260]);
         assert!(segment_ranges(&[], 2.0).is_empty());
+    }
+
+    #[test]
+    fn huge_segments_do_not_overflow() {
+        // `seg_us` saturates at i64::MAX; the boundary must not wrap around.
+        let ts = [i64::MAX - 10, i64::MAX - 5, i64::MAX - 1];
+        assert_eq!(segment_ranges(&ts, 1e13), vec![0..3]);
+        assert_eq!(segment_ranges(&[0, 1, 2], 1e300), vec![0..3]);
     }
 }

@@ -3,7 +3,11 @@
 //! One cycle per reference sweep ([`Reference::RadarFront`]: every RADAR_FRONT sweep at ~13 Hz;
 //! [`Reference::Keyframe`]: the RADAR_FRONT keyframe sweep of every sample at 2 Hz). A cycle at
 //! time `t_k` uses, for each of the five radars, the latest sweep with `t ≤ t_k` and
-//! `t_k − t ≤ max_sweep_age_s`.
+//! `t_k − t ≤ max_sweep_age_s` — unless that sweep already joined the previous cycle of this
+//! radar (`reuse_sweeps = false`, the default [D]): the Bayes update treats every cycle's
+//! evidence as a new, independent measurement, so feeding one sweep twice would count it twice
+//! (the radars are not synchronised; in nuScenes a radar's next sweep often arrives just after
+//! a RADAR_FRONT sweep while its previous one is still younger than 0.1 s).
 //!
 //! Every point is transformed sensor → ego with **its own** sweep's calibrated sensor and
 //! ego → global with **its own** sweep's ego pose, then flattened to (x, y). The range rate is
@@ -47,6 +51,8 @@ pub struct CycleConfig {
     pub max_sweep_age_s: f64,
     /// Point filter (default [`PointFilter::Default`], the devkit's).
     pub filter: PointFilter,
+    /// Whether a sweep may join more than one cycle (default `false`, see the module doc).
+    pub reuse_sweeps: bool,
 }
 
 impl Default for CycleConfig {
@@ -55,6 +61,7 @@ impl Default for CycleConfig {
             reference: Reference::RadarFront,
             max_sweep_age_s: 0.1,
             filter: PointFilter::Default,
+            reuse_sweeps: false,
         }
     }
 }
@@ -73,6 +80,9 @@ pub struct DatasetConfig {
     pub max_sweep_age_s: f64,
     /// Radar point filter, `default` (the devkit's) or `none` (default `default`).
     pub filter: PointFilter,
+    /// Whether a radar's sweep may join more than one cycle (default `false`: each sweep's
+    /// evidence enters the Bayes update once).
+    pub reuse_sweeps: bool,
 }
 
 impl Default for DatasetConfig {
@@ -84,6 +94,7 @@ impl Default for DatasetConfig {
             reference: c.reference,
             max_sweep_age_s: c.max_sweep_age_s,
             filter: c.filter,
+            reuse_sweeps: c.reuse_sweeps,
         }
     }
 }
@@ -125,6 +136,7 @@ impl DatasetConfig {
             reference: self.reference,
             max_sweep_age_s: self.max_sweep_age_s,
             filter: self.filter,
+            reuse_sweeps: self.reuse_sweeps,
         }
     }
 }
@@ -168,6 +180,22 @@ pub fn sweep_detections(
         });
     }
     Ok((view, detections))
+}
+
+/// The sweep of one radar that joins the cycle at `t_k`: the latest of `list` (sweep ids in time
+/// order, `time_us` of each) with `t ≤ t_k` and `t_k − t ≤ max_age_us`, unless it is `used`
+/// (the sweep that joined this radar's previous cycle).
+fn joining_sweep(
+    list: &[usize],
+    time_us: impl Fn(usize) -> i64,
+    t_k: i64,
+    max_age_us: f64,
+    used: Option<usize>,
+) -> Option<usize> {
+    let n = list.partition_point(|&i| time_us(i) <= t_k);
+    let latest = *list.get(n.checked_sub(1)?)?;
+    let fresh = (t_k - time_us(latest)) as f64 <= max_age_us;
+    (fresh && used != Some(latest)).then_some(latest)
 }
 
 /// The DOGM cycle inputs of a scene, in time order (see the module doc).
@@ -215,6 +243,7 @@ pub fn scene_cycles(
     }
     let max_age_us = cfg.max_sweep_age_s * 1e6;
     let mut cache: [Option<(usize, RadarView, Vec<Detection>)>; 5] = Default::default();
+    let mut last_used: [Option<usize>; 5] = [None; 5];
     let mut cycles = Vec::with_capacity(refs.len());
     for (ref_i, keyframe_sample_token) in refs {
         let reference = &sweeps[ref_i];
@@ -228,13 +257,20 @@ pub fn scene_cycles(
             keyframe_sample_token,
         };
         for (radar, list) in per_radar.iter().enumerate() {
-            let n = list.partition_point(|&i| sweeps[i].timestamp_us <= t_k);
-            let Some(&latest) = n.checked_sub(1).and_then(|k| list.get(k)) else {
+            let Some(latest) = joining_sweep(
+                list,
+                |i| sweeps[i].timestamp_us,
+                t_k,
+                max_age_us,
+                if cfg.reuse_sweeps {
+                    None
+                } else {
+                    last_used[radar]
+                },
+            ) else {
                 continue;
             };
-            if (t_k - sweeps[latest].timestamp_us) as f64 > max_age_us {
-                continue;
-            }
+            last_used[radar] = Some(latest);
             let cached = match &cache[radar] {
                 Some((i, _, _)) if *i == latest => cache[radar].as_ref(),
                 _ => {
@@ -279,6 +315,31 @@ mod tests {
         }
         assert!(n >= 3);
         Ok(())
+    }
+
+    #[test]
+    fn a_sweep_joins_one_cycle_unless_reuse_is_allowed() {
+        // RADAR_FRONT at 0, 70, 140 ms; another radar at 65 and 160 ms (its period is longer).
+        let times = [65_000i64, 160_000];
+        let t = |i: usize| times[i];
+        let list = [0usize, 1];
+        let age = 100_000.0;
+        let mut used = None;
+        let mut picked = Vec::new();
+        for t_k in [0, 70_000, 140_000, 230_000] {
+            let s = joining_sweep(&list, t, t_k, age, used);
+            if s.is_some() {
+                used = s;
+            }
+            picked.push(s);
+        }
+        // At 140 ms the 65-ms sweep is only 75 ms old but joined the 70-ms cycle already.
+        assert_eq!(picked, [None, Some(0), None, Some(1)]);
+        // With reuse allowed (`used = None` every time) it joins twice.
+        assert_eq!(joining_sweep(&list, t, 140_000, age, None), Some(0));
+        // Exactly `max_age` old still joins; older does not.
+        assert_eq!(joining_sweep(&list[..1], t, 165_000, age, None), Some(0));
+        assert_eq!(joining_sweep(&list[..1], t, 165_001, age, None), None);
     }
 
     #[test]

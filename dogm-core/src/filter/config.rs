@@ -38,6 +38,10 @@ fn invalid(key: &str, message: impl Into<String>) -> ConfigError {
     }
 }
 
+/// Largest accepted transition rate (1/s): far beyond any physical rate at 13 Hz, small enough
+/// that `expm(Q·Δt)` stays finite.
+const MAX_RATE_PER_S: f64 = 1e3;
+
 fn check_range(key: &str, v: f64, lo: f64, hi: f64) -> Result<(), ConfigError> {
     if v.is_finite() && v >= lo && v <= hi {
         Ok(())
@@ -319,7 +323,8 @@ pub struct FusionConfig {
     pub near_rule: NearRule,
     /// d_meas metric, `l2` | `linf`. Default `linf`.
     pub metric: DistanceMetric,
-    /// Write-back strength β: a changed cell becomes clamp((1−β)·P + β·e_fused). Default 0.9.
+    /// Write-back strength β in (0.5, 1]: a changed cell becomes clamp((1−β)·P + β·e_fused), so
+    /// the fused state wins its arg-max. Default 0.9.
     pub beta: f64,
     /// [D] The NEAR distance (m) for a free cell the network calls *dynamic*, when it should
     /// differ from `d_min_m` (which then only governs free → static). Absent (default): `d_min_m`,
@@ -362,7 +367,7 @@ pub struct ObjectConfig {
     pub allow_single_cluster: bool,
     /// τ (s) of the optional velocity features (x, y, τ·vx, τ·vy); 0 = position only. Default 0.
     pub velocity_feature_tau_s: f64,
-    /// W₀ of the confidence (1 − e^{−W/W₀})·min(1, Ā/A₀). Default 1.
+    /// W₀ of the confidence W/(W + W₀)·min(1, Ā/A₀) (see `filter::objects`). Default 1.
     pub weight_scale: f64,
     /// A₀ (cycles) of the confidence. Default 5.
     pub age_scale_cycles: f64,
@@ -552,6 +557,16 @@ impl DogmConfig {
             ));
         }
         check_positive("max_dt_s", self.max_dt_s)?;
+        if self.particles.p_keep >= self.bayes.p_max {
+            // P_D never exceeds p_max: no cell would ever hold dynamic mass (no particles).
+            return Err(invalid(
+                "particles.p_keep",
+                format!(
+                    "must be below bayes.p_max ({}), got {}: no cell could keep dynamic mass",
+                    self.bayes.p_max, self.particles.p_keep
+                ),
+            ));
+        }
         Ok(DogmParams {
             history_len: self.history_len,
             seed: self.seed,
@@ -571,11 +586,11 @@ impl IsmConfig {
         check_positive("ism.sigma_range_m", self.sigma_range_m)?;
         check_positive("ism.sigma_azimuth_deg", self.sigma_azimuth_deg)?;
         check_range("ism.footprint_sigmas", self.footprint_sigmas, 0.5, 10.0)?;
-        check_range("ism.p_occ_max", self.p_occ_max, 0.0, 0.99)?;
+        check_range("ism.p_occ_max", self.p_occ_max, 1e-3, 0.99)?;
         check_range("ism.v_lo_mps", self.v_lo_mps, 0.0, 100.0)?;
         check_range("ism.v_hi_mps", self.v_hi_mps, self.v_lo_mps, 100.0)?;
         check_range("ism.q_lo", self.q_lo, 0.0, 1.0)?;
-        check_range("ism.q_hi", self.q_hi, 0.0, 1.0)?;
+        check_range("ism.q_hi", self.q_hi, self.q_lo, 1.0)?;
         check_range("ism.q_invalid_doppler", self.q_invalid_doppler, 0.0, 1.0)?;
         check_range("ism.f_max", self.f_max, 0.0, 0.99)?;
         check_range("ism.f_far", self.f_far, 0.0, self.f_max)?;
@@ -656,8 +671,11 @@ impl BayesConfig {
             let mut row_sum = 0.0;
             for (j, v) in row.iter().enumerate() {
                 let key = format!("bayes.rates_per_s[{i}][{j}]");
-                if !v.is_finite() {
-                    return Err(invalid(&key, "must be finite"));
+                if !(v.is_finite() && v.abs() <= MAX_RATE_PER_S) {
+                    return Err(invalid(
+                        &key,
+                        format!("must be finite with |rate| ≤ {MAX_RATE_PER_S} /s, got {v}"),
+                    ));
                 }
                 if i != j && *v < 0.0 {
                     return Err(invalid(
@@ -705,7 +723,8 @@ impl ParticleConfig {
                 ),
             ));
         }
-        check_range("particles.birth_ratio", self.birth_ratio, 0.0, 10.0)?;
+        // Births are the only source of particles: a ratio of 0 would switch the filter off.
+        check_range("particles.birth_ratio", self.birth_ratio, 1e-6, 10.0)?;
         check_range("particles.p_survive", self.p_survive, 0.0, 1.0)?;
         check_range("particles.p_birth", self.p_birth, 1e-6, 1.0)?;
         check_range("particles.p_keep", self.p_keep, 0.0, 1.0)?;
@@ -765,7 +784,16 @@ impl FusionConfig {
     pub fn validate(&self) -> Result<FusionParams, ConfigError> {
         check_range("fusion.d_min_m", self.d_min_m, 0.0, 20.0)?;
         check_range("fusion.c_min", self.c_min, 0.0, 1.0)?;
-        check_range("fusion.beta", self.beta, 0.0, 1.0)?;
+        // Above ½ the fused state always wins the written-back cell's arg-max (Table I holds).
+        if !(self.beta > 0.5 && self.beta <= 1.0) {
+            return Err(invalid(
+                "fusion.beta",
+                format!(
+                    "must be in (0.5, 1] so that the fused state wins the cell's arg-max, got {}",
+                    self.beta
+                ),
+            ));
+        }
         check_range("fusion.dynamic_far_c_min", self.dynamic_far_c_min, 0.0, 1.0)?;
         let dynamic_d_min_m = self.dynamic_d_min_m.unwrap_or(self.d_min_m);
         check_range("fusion.dynamic_d_min_m", dynamic_d_min_m, 0.0, 20.0)?;
@@ -814,6 +842,15 @@ impl ObjectConfig {
         }
         if self.min_samples < 1 {
             return Err(invalid("objects.min_samples", "must be ≥ 1"));
+        }
+        if self.min_cluster_size.max(self.min_samples) > self.max_samples {
+            return Err(invalid(
+                "objects.max_samples",
+                format!(
+                    "must be at least objects.min_cluster_size ({}) and objects.min_samples ({}), got {}: no cluster could form",
+                    self.min_cluster_size, self.min_samples, self.max_samples
+                ),
+            ));
         }
         check_range("objects.epsilon_m", self.epsilon_m, 0.0, 100.0)?;
         check_range(
@@ -960,5 +997,35 @@ mod tests {
             .map(|e| e.to_string())
             .unwrap_or_default();
         assert!(e.contains("dogm.ism.fov[1].half_angle_deg"), "{e}");
+
+        // Values that would silently switch a part of the filter off or break it.
+        type Edit = fn(&mut DogmConfig);
+        let cases: [(Edit, &str); 6] = [
+            (|c| c.particles.p_keep = 0.98, "dogm.particles.p_keep"),
+            (
+                |c| c.particles.birth_ratio = 0.0,
+                "dogm.particles.birth_ratio",
+            ),
+            (|c| c.fusion.beta = 0.3, "dogm.fusion.beta"),
+            (|c| c.ism.q_hi = c.ism.q_lo - 0.1, "dogm.ism.q_hi"),
+            (|c| c.ism.p_occ_max = 0.0, "dogm.ism.p_occ_max"),
+            (
+                |c| {
+                    c.bayes.rates_per_s[1][0] = 1e9;
+                    c.bayes.rates_per_s[1][1] -= 1e9;
+                },
+                "dogm.bayes.rates_per_s[1][0]",
+            ),
+        ];
+        for (edit, key) in cases {
+            let mut c = DogmConfig::default();
+            edit(&mut c);
+            let e = c
+                .validate()
+                .err()
+                .map(|e| e.to_string())
+                .unwrap_or_default();
+            assert!(e.contains(key), "{key}: {e}");
+        }
     }
 }

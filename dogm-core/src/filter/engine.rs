@@ -36,11 +36,14 @@ use crate::filter::objects::{DetectedObject, extract_objects};
 use crate::filter::par::CELL_CHUNK;
 use crate::filter::particles::{ParticleFilter, ParticleStats, Particles, Placement};
 use crate::filter::view::{resample_map, resample_probs, shift_cells};
-use crate::grid::{CellState, DogMap, EgoPose2, GridFrame, GridSpec, NUM_STATES};
+use crate::grid::{CellState, DogMap, EgoPose2, GridFrame, GridSpec, NUM_STATES, cell_vector};
 use crate::input::CycleInput;
 
 /// Particles are re-anchored when the grid origin is this many cells from the anchor.
 const ANCHOR_LIMIT_CELLS: i64 = 4096;
+
+/// How far a corrector's per-cell class probabilities may sum from 1 (f32 softmax rounding).
+const PROB_SUM_TOL: f32 = 1e-3;
 
 /// Wall-clock time of each stage of the last cycle (s).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
@@ -268,6 +271,11 @@ impl Dogm {
     }
 
     /// Runs one cycle (see module doc) and returns the updated map (world frame).
+    ///
+    /// Invalid input is rejected before any state changes. If the corrector fails or its output
+    /// is rejected, the cycle is completed *without* correction (map, particles and clock are
+    /// those of an uncorrected cycle, so the engine stays consistent and usable) and the error
+    /// is returned.
     pub fn step<R: Rng + ?Sized>(
         &mut self,
         input: &CycleInput,
@@ -372,11 +380,15 @@ impl Dogm {
         // 5. Corrector + fusion.
         let t = Instant::now();
         let mut fused_ran = false;
+        let mut corrector_error = None;
         match corrector {
             Some(c) => {
                 c.begin_cycle(input);
-                self.correct(c)?;
-                fused_ran = true;
+                match self.correct(c) {
+                    Ok(()) => fused_ran = true,
+                    // Finish the cycle uncorrected, then report (see the doc above).
+                    Err(e) => corrector_error = Some(e),
+                }
             }
             None => {
                 self.stack_maps = 0;
@@ -389,6 +401,7 @@ impl Dogm {
         self.pf.update(
             &self.map.planes,
             &self.meas,
+            &self.ism,
             fused_ran.then_some(&self.newly_dynamic[..]),
             cycle_seed,
             place,
@@ -401,7 +414,10 @@ impl Dogm {
         self.cycles += 1;
         self.timings.total_s = t_start.elapsed().as_secs_f64();
         debug_assert_eq!(self.map.planes.len(), NUM_STATES * n);
-        Ok(&self.map)
+        match corrector_error {
+            Some(e) => Err(e),
+            None => Ok(&self.map),
+        }
     }
 
     /// Stage 4; with `shift = Some(delta)` the planes are first shifted by `delta` cells (new
@@ -514,6 +530,18 @@ impl Dogm {
                 self.net_ego[i],
                 i / self.spec.cells(),
                 i % self.spec.cells()
+            )));
+        }
+        // Table I reads the largest class probability as the confidence c: it must be one.
+        let n = self.spec.cells();
+        if let Some(c) = (0..n).find(|&c| {
+            let sum: f32 = (0..NUM_STATES).map(|k| self.net_ego[k * n + c]).sum();
+            (sum - 1.0).abs() > PROB_SUM_TOL
+        }) {
+            let p = cell_vector(&self.net_ego, n, c);
+            return Err(FilterError::BadCorrectorOutput(format!(
+                "cell {c}: class probabilities {p:?} sum to {}, not 1 (± {PROB_SUM_TOL})",
+                p.iter().sum::<f32>()
             )));
         }
         // Outside the ego view the corrector said nothing: "unknown with confidence 1" keeps

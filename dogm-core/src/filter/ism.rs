@@ -36,6 +36,10 @@ use crate::filter::round::{ceil_i64, floor_i64};
 use crate::grid::{GridSpec, NUM_STATES};
 use crate::input::CycleInput;
 
+/// Largest accepted |x|, |y| of the ego in the world frame (m): a million kilometres, so that
+/// cell indices (`i64`) of any grid resolution stay far from overflow.
+pub const MAX_WORLD_COORD_M: f64 = 1e9;
+
 /// `assoc_det` value of cells without an associated detection.
 pub const NO_DETECTION: u32 = u32::MAX;
 
@@ -157,6 +161,12 @@ impl MeasurementGrid {
         self.occ_mask[c] != 0
     }
 
+    /// Occupancy bitset per cell: bit `r` set where radar view `r` stamped an occupancy
+    /// footprint this cycle.
+    pub fn occupancy_mask(&self) -> &[u32] {
+        &self.occ_mask
+    }
+
     /// Association probability per cell (0 without a valid-Doppler detection).
     pub fn p_assoc(&self) -> &[f32] {
         &self.p_assoc
@@ -198,6 +208,14 @@ pub fn validate_input(input: &CycleInput) -> Result<(), FilterError> {
         return Err(FilterError::InvalidInput(format!(
             "ego pose is not finite: ({}, {}, {}) at t = {} µs",
             e.x_m, e.y_m, e.yaw_rad, input.timestamp_us
+        )));
+    }
+    if e.x_m.abs().max(e.y_m.abs()) > MAX_WORLD_COORD_M {
+        // Grid origins are integer cell indices: far beyond this they would overflow.
+        return Err(FilterError::InvalidInput(format!(
+            "ego position ({}, {}) m at t = {} µs is farther than {MAX_WORLD_COORD_M} m from the \
+             world origin",
+            e.x_m, e.y_m, input.timestamp_us
         )));
     }
     if input.radars.len() > MAX_RADARS {
@@ -398,6 +416,13 @@ impl Ism {
             return 0.0;
         }
         self.fov_bins[self.bin(u)]
+    }
+
+    /// Radar view `r`'s footprint detection per cell of the last [`Self::compute`]: the
+    /// detection (index into [`MeasurementGrid::detections`]) with the smallest `d²` of that
+    /// radar. Valid only where bit `r` of [`MeasurementGrid::occupancy_mask`] is set.
+    pub(crate) fn footprint_detections(&self, r: usize) -> &[u32] {
+        &self.scratch[r].det
     }
 
     /// Fills `out` from one cycle's detections, for a filter grid with `origin_cell`.
@@ -678,8 +703,11 @@ impl Ism {
         let a = n_sig * g.sigma_range_m;
         let ang = (n_sig * g.sigma_azimuth_rad).min(1.5);
         let b = (g.range_m + a) * ang.sin();
-        let ext_x = a * g.dir[0].abs() + b * g.dir[1].abs() + res;
-        let ext_y = a * g.dir[1].abs() + b * g.dir[0].abs() + res;
+        // Along the line of sight the footprint reaches from (r − a)·cos(ang) to r + a: at the
+        // wedge's edges it comes nearer to the sensor than r − a (wide azimuth spreads).
+        let along = a.max(g.range_m - (g.range_m - a).max(0.0) * ang.cos());
+        let ext_x = along * g.dir[0].abs() + b * g.dir[1].abs() + res;
+        let ext_y = along * g.dir[1].abs() + b * g.dir[0].abs() + res;
         let ix0 = (((g.pos_m[0] - ext_x) / res).floor() as i64).max(0);
         let ix1 = (((g.pos_m[0] + ext_x) / res).floor() as i64).min(side - 1);
         let iy0 = (((g.pos_m[1] - ext_y) / res).floor() as i64).max(0);
@@ -1173,6 +1201,35 @@ mod tests {
             "{}",
             mg.p_assoc()[c]
         );
+        Ok(())
+    }
+
+    #[test]
+    fn wide_azimuth_footprint_is_not_cut_off() -> Result<(), Box<dyn std::error::Error>> {
+        // σ_θ = 10°, 3 σ: the footprint of a detection at 45 m spans ±30°; its cell at bearing
+        // 15° (d² = 1.5² = 2.25 < 9) lies 3.5 m nearer the sensor along the line of sight than
+        // the detection, beyond the old bounding box's r − a − res = 1.9 m.
+        let spec = GridSpec::new(100.0, 0.4)?;
+        let mut cfg = DogmConfig::default();
+        cfg.ism.sigma_azimuth_deg = 10.0;
+        let p = cfg.validate()?;
+        let mut ism = Ism::new(spec, p.ism);
+        let origin = spec.origin_cell_for(0.0, 0.0);
+        let mut mg = MeasurementGrid::new(spec);
+        ism.compute(
+            &one_radar(&[([45.0, 0.0], 0.0)]),
+            origin,
+            &p.fusion,
+            &mut mg,
+        )?;
+        let (s, c) = 15f64.to_radians().sin_cos();
+        let (ix, iy) = spec
+            .world_cell_of(origin, 45.0 * c, 45.0 * s)
+            .ok_or("outside")?;
+        assert!(mg.occupied(spec.index(ix, iy)));
+        // Far outside the wedge: nothing.
+        let (ix, iy) = spec.world_cell_of(origin, 30.0, 30.0).ok_or("outside")?;
+        assert!(!mg.occupied(spec.index(ix, iy)));
         Ok(())
     }
 

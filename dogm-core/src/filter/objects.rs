@@ -11,9 +11,14 @@
 //! 3. HDBSCAN with `min_cluster_size`, `min_samples`, `cluster_selection_epsilon`,
 //!    `allow_single_cluster`.
 //! 4. Per cluster, over its samples: position and velocity means, mass `W_c = n·W/N_s`, mean age
-//!    `Ā`; confidence `(1 − e^{−W_c/W₀})·min(1, Ā/A₀)` [D]. Clusters whose centres are within
+//!    `Ā`; confidence `W_c/(W_c + W₀)·min(1, Ā/A₀)` [D]. Clusters whose centres are within
 //!    `merge_distance_m` and velocities within `merge_speed_mps` are merged (fragmentation noted
 //!    by the paper). Objects at or below `min_speed_mps` are dropped.
+//!
+//! The confidence ranks the objects for AP, so it must not saturate: the spec's
+//! `(1 − e^{−W/W₀})` is exactly 1 in f32 from `W ≈ 17 W₀` on (and in f64 from ≈ 37 W₀), which
+//! makes every larger vehicle tie at 1.0 and leaves their order to the sample order. The
+//! rational form has the same shape near 0 and keeps distinct values up to `W ≈ 4000 W₀`.
 //!
 //! Statistics use the clustered sample, not every particle of the full set (a deviation from
 //! the spec's wording; with equal weights the sample mean is an unbiased estimate of it).
@@ -91,17 +96,31 @@ pub fn extract_objects(
     cfg: &ObjectConfig,
 ) -> Result<Vec<DetectedObject>, FilterError> {
     let v = particles.len();
-    if v < cfg.min_cluster_size.max(2) {
+    let n_s = cfg.max_samples.min(v);
+    // Fewer samples than a cluster or a core neighbourhood needs: no cluster can form (and the
+    // `hdbscan` crate indexes the `min_samples`-th neighbour without a check).
+    if n_s < cfg.min_cluster_size.max(cfg.min_samples).max(2) {
         return Ok(Vec::new());
     }
     let w_total = particles.total_weight();
-    let n_s = cfg.max_samples.min(v);
     let stride = v as f64 / n_s as f64;
     let tau = cfg.velocity_feature_tau_s as f32;
     let mut idx = Vec::with_capacity(n_s);
     let mut data: Vec<Vec<f32>> = Vec::with_capacity(n_s);
     for m in 0..n_s {
         let i = (((m as f64 + 0.5) * stride) as usize).min(v - 1);
+        let state = [
+            particles.x_m[i],
+            particles.y_m[i],
+            particles.vx_mps[i],
+            particles.vy_mps[i],
+        ];
+        if state.iter().any(|c| !c.is_finite()) {
+            // The crate would panic sorting a NaN distance.
+            return Err(FilterError::Clustering(format!(
+                "particle {i} has a non-finite state (x, y, vx, vy) = {state:?}"
+            )));
+        }
         idx.push(i);
         let mut f = vec![
             particles.x_m[i] + jitter(m, 0),
@@ -178,8 +197,7 @@ pub fn extract_objects(
             continue;
         }
         let mass = a.n as f64 * w_per_sample;
-        let conf =
-            (1.0 - (-mass / cfg.weight_scale).exp()) * (m[4] / cfg.age_scale_cycles).min(1.0);
+        let conf = mass / (mass + cfg.weight_scale) * (m[4] / cfg.age_scale_cycles).min(1.0);
         out.push(DetectedObject {
             position_world_m: [
                 particles.anchor_world_m[0] + m[0],
@@ -238,8 +256,53 @@ mod tests {
             .ok_or(FilterError::Clustering("second mover missing".into()))?;
         // Younger cluster ⇒ lower confidence.
         assert!(b.confidence < a.confidence);
-        assert!((a.confidence - (1.0 - (-3.0f32).exp())).abs() < 0.02);
+        assert!(
+            (a.confidence - 3.0 / (3.0 + 1.0)).abs() < 0.02,
+            "{}",
+            a.confidence
+        );
         Ok(())
+    }
+
+    #[test]
+    fn confidence_ranks_heavy_objects_instead_of_saturating() -> Result<(), FilterError> {
+        // Masses 30 and 120 (1 − e^{−W} would be 1.0f32 for both: a tie).
+        let mut p = Particles::default();
+        blob(&mut p, [0.0, 0.0], [5.0, 0.0], 300, 10);
+        blob(&mut p, [10.0, 0.0], [5.0, 0.0], 1200, 10);
+        p.weight.iter_mut().for_each(|w| *w = 0.1);
+        let mut objs = extract_objects(&p, &ObjectConfig::default())?;
+        objs.sort_by(|a, b| a.mass.total_cmp(&b.mass));
+        assert_eq!(objs.len(), 2, "{objs:?}");
+        assert!((objs[0].mass - 30.0).abs() < 0.5 && (objs[1].mass - 120.0).abs() < 1.0);
+        assert!(objs[0].confidence < objs[1].confidence, "{objs:?}");
+        assert!(objs[1].confidence < 1.0);
+        Ok(())
+    }
+
+    #[test]
+    fn too_few_samples_for_min_samples_give_no_objects() -> Result<(), FilterError> {
+        let mut p = Particles::default();
+        blob(&mut p, [0.0, 0.0], [5.0, 0.0], 10, 10);
+        let cfg = ObjectConfig {
+            min_cluster_size: 2,
+            min_samples: 20,
+            ..ObjectConfig::default()
+        };
+        assert!(extract_objects(&p, &cfg)?.is_empty());
+        Ok(())
+    }
+
+    #[test]
+    fn non_finite_particles_are_an_error() {
+        let mut p = Particles::default();
+        blob(&mut p, [0.0, 0.0], [5.0, 0.0], 50, 10);
+        p.vx_mps[7] = f32::NAN;
+        let e = extract_objects(&p, &ObjectConfig::default())
+            .err()
+            .map(|e| e.to_string())
+            .unwrap_or_default();
+        assert!(e.contains("particle 7"), "{e}");
     }
 
     #[test]

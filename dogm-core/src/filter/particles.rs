@@ -11,7 +11,9 @@
 //!    `P_D ≥ p_keep`; in arg-max-D cells the new-born share
 //!    `ρ_b = m_dyn·p_B(1−m_pred)/(m_pred + p_B(1−m_pred))`, `ρ_p = m_dyn − ρ_b`; persistent weights
 //!    `w ← p_A·μ_A·g·w + (1−p_A)·μ_UA·w` with the range-rate likelihood
-//!    `g = max(exp(−(ṙ − v·u)²/2σ²), g_min)` of the cell's associated detection, so each cell's
+//!    `g = Π_r max(exp(−(ṙ_r − v·u_r)²/2σ²), g_min)` over the radars whose footprints cover the
+//!    cell (each with its nearest valid-Doppler detection, spec §7: "with two or more radars
+//!    seeing c, multiply their g's"; cells without an association get `g = 1`), so each cell's
 //!    weights sum to `ρ_p`; per-cell velocity moments; `V_b = ⌈ratio·V⌉` births distributed over
 //!    cells ∝ ρ_b (associated share with `v = (ṙ + n_r)·u + t·u_⊥`, the rest `v ~ N(0, σ_ua)`,
 //!    positions uniform in the cell); systematic resampling of persistent + births to
@@ -29,7 +31,7 @@ use rand_distr::StandardNormal;
 use rayon::prelude::*;
 
 use crate::filter::config::ParticleParams;
-use crate::filter::ism::{MeasurementGrid, NO_DETECTION};
+use crate::filter::ism::{Ism, MeasurementGrid, NO_DETECTION};
 use crate::filter::par::{self, CELL_CHUNK, PARTICLE_CHUNK};
 use crate::filter::round::floor_i64;
 use crate::grid::GridSpec;
@@ -397,6 +399,7 @@ impl ParticleFilter {
         &mut self,
         planes: &[f32],
         meas: &MeasurementGrid,
+        ism: &Ism,
         newly_dynamic: Option<&[bool]>,
         cycle_seed: u64,
         place: Placement,
@@ -472,6 +475,7 @@ impl ParticleFilter {
         self.w_hat.resize(np, 0.0);
         let dets = meas.detections();
         let assoc_det = meas.assoc_det();
+        let occ_mask = meas.occupancy_mask();
         let p_a = &self.p_a;
         let inv_2s2 = 1.0 / (2.0 * pp.sigma_range_rate_mps * pp.sigma_range_rate_mps);
         {
@@ -493,18 +497,27 @@ impl ParticleFilter {
                         if mp > 1.0 {
                             w[i] /= mp;
                         }
-                        let j = assoc_det[c];
-                        let g = if j != NO_DETECTION && p_a[c] > 0.0 {
-                            let d = &dets[j as usize];
-                            let ux = x[i] - (d.sensor_m[0] + place.offset_m[0]);
-                            let uy = y[i] - (d.sensor_m[1] + place.offset_m[1]);
-                            let r = (ux * ux + uy * uy).sqrt().max(1e-3);
-                            let rr_hat = (vx[i] * ux + vy[i] * uy) / r;
-                            let e = d.range_rate_mps - rr_hat;
-                            (-e * e * inv_2s2).exp().max(pp.g_min)
-                        } else {
-                            1.0
-                        };
+                        let mut g = 1.0f32;
+                        if p_a[c] > 0.0 {
+                            // One factor per radar with a valid-Doppler footprint here, in
+                            // radar order.
+                            let mut bits = occ_mask[c];
+                            while bits != 0 {
+                                let r = bits.trailing_zeros() as usize;
+                                bits &= bits - 1;
+                                let j = ism.footprint_detections(r)[c];
+                                let Some(d) = dets.get(j as usize).filter(|d| d.doppler_valid)
+                                else {
+                                    continue;
+                                };
+                                let ux = x[i] - (d.sensor_m[0] + place.offset_m[0]);
+                                let uy = y[i] - (d.sensor_m[1] + place.offset_m[1]);
+                                let rng = (ux * ux + uy * uy).sqrt().max(1e-3);
+                                let rr_hat = (vx[i] * ux + vy[i] * uy) / rng;
+                                let e = d.range_rate_mps - rr_hat;
+                                g *= (-e * e * inv_2s2).exp().max(pp.g_min);
+                            }
+                        }
                         wh[i] = g * w[i];
                     }
                 });
