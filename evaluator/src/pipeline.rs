@@ -20,7 +20,7 @@ use crate::config::EvalConfig;
 use crate::detection::{GtObject, PredObject, SampleDetections, detection_metrics};
 use crate::error::{EvalError, RunError};
 use crate::grid_metrics::ConfusionMatrix;
-use crate::results::{MethodResults, Results, policy_notes};
+use crate::results::{MethodResults, Results, data_notes, policy_notes};
 
 /// Which map producer a run is asked for.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -234,6 +234,8 @@ where
             samples: acc.samples,
         });
     }
+    let mut notes = policy_notes(&setup.grid, &setup.eval, &setup.labeler);
+    notes.extend(data_notes(&method_results, &setup.eval));
     Ok(Results {
         methods: method_results,
         scenes: scenes.iter().map(|s| s.name.clone()).collect(),
@@ -242,7 +244,7 @@ where
         eval_config: setup.eval.clone(),
         labeler_config: setup.labeler.clone(),
         label_stats,
-        notes: policy_notes(&setup.grid, &setup.eval, &setup.labeler),
+        notes,
         config_text: setup.config_text.clone(),
         dataset: setup.dataset.clone(),
     })

@@ -113,6 +113,62 @@ pub fn policy_notes(grid: &GridSpec, eval: &EvalConfig, lab: &LabelerConfig) -> 
     ]
 }
 
+/// Notes that depend on the evaluated scenes (appended to [`Results::notes`]): the Table III
+/// classes without any GT object, and those whose AP is 0 for every method. Both still enter
+/// the mAP with 0, as in the devkit, so on a small split the mAP is the mean AP of the few
+/// remaining classes scaled by their share — which the notes say, with the names.
+pub fn data_notes(methods: &[MethodResults], eval: &EvalConfig) -> Vec<String> {
+    let Some(first) = methods.first() else {
+        return Vec::new();
+    };
+    let classes = &first.detection.classes;
+    let mut no_gt = Vec::new();
+    let mut zero = Vec::new();
+    let mut live = Vec::new();
+    for (i, c) in classes.iter().enumerate() {
+        let zero_everywhere = methods
+            .iter()
+            .all(|m| m.detection.classes.get(i).is_some_and(|k| k.ap == 0.0));
+        if c.n_gt == 0 {
+            no_gt.push(c.name.clone());
+        } else if zero_everywhere {
+            zero.push(format!("{} ({} GT)", c.name, c.n_gt));
+        } else {
+            live.push(c.name.clone());
+        }
+    }
+    let mut notes = Vec::new();
+    if !no_gt.is_empty() {
+        notes.push(format!(
+            "no GT object of class {} in these scenes: AP 0 for every method, counted in the mAP as the devkit does",
+            no_gt.join(", ")
+        ));
+    }
+    if !zero.is_empty() {
+        let why = match eval.prediction_classes {
+            PredictionClasses::EveryClass => {
+                "; with class-agnostic predictions a class's precision is at most its share of all predictions"
+            }
+            PredictionClasses::Labelled => "",
+        };
+        notes.push(format!(
+            "AP 0 for every method although GT exists: {} — precision never exceeds min_precision {} where recall exceeds min_recall {}, at any threshold{why}",
+            zero.join(", "),
+            eval.min_precision,
+            eval.min_recall
+        ));
+    }
+    if (!no_gt.is_empty() || !zero.is_empty()) && !live.is_empty() {
+        notes.push(format!(
+            "so the mAP here is {}/{} of the mean AP of {}",
+            live.len(),
+            classes.len(),
+            live.join(", ")
+        ));
+    }
+    notes
+}
+
 fn pct(v: Option<f64>, digits: usize) -> String {
     match v {
         Some(x) if x.is_finite() => format!("{:.*}", digits, 100.0 * x),
@@ -511,4 +567,87 @@ pub fn write_outputs(r: &Results, dir: &Path) -> Result<Vec<PathBuf>, EvalError>
         written.push(p);
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::detection::ThresholdAp;
+
+    fn class(name: &str, ap: f64, n_gt: usize) -> ClassAp {
+        ClassAp {
+            name: name.to_owned(),
+            ap,
+            ap_by_threshold: vec![ThresholdAp { dist_th_m: 2.0, ap }],
+            recall: None,
+            precision: None,
+            n_gt,
+            n_pred: 0,
+            tp: 0,
+        }
+    }
+
+    fn method(aps: &[(&str, f64, usize)]) -> MethodResults {
+        let classes: Vec<ClassAp> = aps.iter().map(|&(n, ap, g)| class(n, ap, g)).collect();
+        MethodResults {
+            method: "m".to_owned(),
+            grid: ConfusionMatrix::default().metrics(),
+            confusion: ConfusionMatrix::default(),
+            detection: DetectionResults {
+                classes,
+                map: 0.0,
+                mean_recall: None,
+                mean_precision: None,
+                all_dynamic: class("all dynamic", 0.0, 0),
+                table4: class("car", 0.0, 0),
+                table4_ap4: 0.0,
+            },
+            samples: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn data_notes_name_the_classes_that_cannot_count() {
+        let eval = EvalConfig::default();
+        // Baseline: car scores, adult does not; the hybrid lifts bicycle above 0, so bicycle is
+        // live; truck has no GT.
+        let base = method(&[
+            ("car", 0.15, 137),
+            ("truck", 0.0, 0),
+            ("bicycle", 0.0, 20),
+            ("adult", 0.0, 122),
+        ]);
+        let hyb = method(&[
+            ("car", 0.17, 137),
+            ("truck", 0.0, 0),
+            ("bicycle", 0.01, 20),
+            ("adult", 0.0, 122),
+        ]);
+        let notes = data_notes(&[base, hyb], &eval);
+        assert_eq!(notes.len(), 3, "{notes:?}");
+        assert!(notes[0].contains("class truck"), "{}", notes[0]);
+        assert!(
+            notes[1].contains("adult (122 GT)") && !notes[1].contains("bicycle"),
+            "{}",
+            notes[1]
+        );
+        assert!(
+            notes[1].contains("share of all predictions"),
+            "{}",
+            notes[1]
+        );
+        assert!(
+            notes[2].ends_with("2/4 of the mean AP of car, bicycle"),
+            "{}",
+            notes[2]
+        );
+    }
+
+    #[test]
+    fn data_notes_are_empty_when_every_class_counts() {
+        let eval = EvalConfig::default();
+        let m = method(&[("car", 0.2, 10), ("adult", 0.1, 5)]);
+        assert!(data_notes(&[m], &eval).is_empty());
+        assert!(data_notes(&[], &eval).is_empty());
+    }
 }
