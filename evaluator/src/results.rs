@@ -125,10 +125,14 @@ pub fn data_notes(methods: &[MethodResults], eval: &EvalConfig) -> Vec<String> {
     let mut no_gt = Vec::new();
     let mut zero = Vec::new();
     let mut live = Vec::new();
-    for (i, c) in classes.iter().enumerate() {
-        let zero_everywhere = methods
-            .iter()
-            .all(|m| m.detection.classes.get(i).is_some_and(|k| k.ap == 0.0));
+    for c in classes {
+        // Matched by name: a method without the row does not make the class "zero everywhere".
+        let zero_everywhere = methods.iter().all(|m| {
+            m.detection
+                .classes
+                .iter()
+                .any(|k| k.name == c.name && k.ap == 0.0)
+        });
         if c.n_gt == 0 {
             no_gt.push(c.name.clone());
         } else if zero_everywhere {
@@ -147,12 +151,12 @@ pub fn data_notes(methods: &[MethodResults], eval: &EvalConfig) -> Vec<String> {
     if !zero.is_empty() {
         let why = match eval.prediction_classes {
             PredictionClasses::EveryClass => {
-                "; with class-agnostic predictions a class's precision is at most its share of all predictions"
+                "; with class-agnostic predictions every prediction that lands on another class's object is a false positive for this one"
             }
             PredictionClasses::Labelled => "",
         };
         notes.push(format!(
-            "AP 0 for every method although GT exists: {} — precision never exceeds min_precision {} where recall exceeds min_recall {}, at any threshold{why}",
+            "AP 0 for every method although GT exists: {} — at every threshold, precision stays at or below min_precision {} wherever recall exceeds min_recall {} (or recall never does){why}",
             zero.join(", "),
             eval.min_precision,
             eval.min_recall
@@ -632,7 +636,7 @@ mod tests {
             notes[1]
         );
         assert!(
-            notes[1].contains("share of all predictions"),
+            notes[1].contains("false positive for this one"),
             "{}",
             notes[1]
         );
@@ -640,6 +644,26 @@ mod tests {
             notes[2].ends_with("2/4 of the mean AP of car, bicycle"),
             "{}",
             notes[2]
+        );
+    }
+
+    #[test]
+    fn data_notes_match_classes_by_name() {
+        let eval = EvalConfig::default();
+        // The same rows in another order: adult is 0 in both methods, car is not.
+        let base = method(&[("car", 0.15, 137), ("adult", 0.0, 122)]);
+        let hyb = method(&[("adult", 0.0, 122), ("car", 0.17, 137)]);
+        let notes = data_notes(&[base, hyb], &eval);
+        assert_eq!(notes.len(), 2, "{notes:?}");
+        assert!(
+            notes[0].contains("adult (122 GT)") && !notes[0].contains("car"),
+            "{}",
+            notes[0]
+        );
+        assert!(
+            notes[1].ends_with("1/2 of the mean AP of car"),
+            "{}",
+            notes[1]
         );
     }
 
