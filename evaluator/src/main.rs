@@ -3,7 +3,8 @@
 //!
 //! ```text
 //! cargo run --release -p evaluator -- [--config configs/quick.toml] [--dataroot D] [--version V]
-//!     [--split val] [--scene NAME]... [--max-scenes N] [--checkpoint DIR | --baseline-only | --oracle]
+//!     [--split val] [--scene NAME]... [--max-scenes N]
+//!     [--checkpoint DIR | --baseline-only | --oracle [--oracle-cells all|free,static,dynamic]]
 //!     [--breakdown] [--device flex] [--out DIR]
 //! ```
 //!
@@ -23,7 +24,7 @@ use dogm_core::filter::DogmConfig;
 use dogm_core::grid::GridSpec;
 use dogm_net::{DeviceChoice, NetCorrector};
 use evaluator::breakdown::{breakdown_markdown, open_loop_breakdown};
-use evaluator::oracle::OracleCorrector;
+use evaluator::oracle::{OracleCells, OracleCorrector};
 use evaluator::runner::{RunSettings, evaluate_dataset};
 use evaluator::{EvalConfig, EvalSetup, markdown, write_outputs};
 use labeler::{Labeler, LabelerConfig};
@@ -61,6 +62,18 @@ struct Cli {
     /// every cycle, one-hot, through the same Table I fusion (the ceiling of the hybrid).
     #[arg(long, conflicts_with_all = ["checkpoint", "baseline_only"])]
     oracle: bool,
+    /// With --oracle: the cells it answers with the ground truth, by the DOGM's state there —
+    /// `all`, or a comma list of `unknown`, `free`, `static`, `dynamic` (e.g. `dynamic`: the
+    /// worth of correcting the DOGM's dynamic answers; `free,static`: of adding what it missed).
+    /// Other cells get "unknown", which Table I never acts on.
+    #[arg(
+        long,
+        value_enum,
+        value_delimiter = ',',
+        default_value = "all",
+        requires = "oracle"
+    )]
+    oracle_cells: Vec<OracleCellsArg>,
     /// Also write the open-loop breakdown of the network (`breakdown.md`, `breakdown.json`): the
     /// baseline map held fixed, the network's arg-max alone and fused by Table I, and observed
     /// cells grouped by (ground truth, baseline state, measurement within d_min). Needs a network.
@@ -72,6 +85,34 @@ struct Cli {
     /// Output directory (overrides `[eval].out_dir`).
     #[arg(long)]
     out: Option<PathBuf>,
+}
+
+/// One value of `--oracle-cells`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum OracleCellsArg {
+    All,
+    Unknown,
+    Free,
+    Static,
+    Dynamic,
+}
+
+/// `--oracle-cells` as the oracle's cell selection.
+fn oracle_cells(args: &[OracleCellsArg]) -> OracleCells {
+    use dogm_core::grid::CellState;
+    if args.is_empty() || args.contains(&OracleCellsArg::All) {
+        return OracleCells::ALL;
+    }
+    let states: Vec<CellState> = args
+        .iter()
+        .map(|a| match a {
+            OracleCellsArg::Unknown => CellState::Unknown,
+            OracleCellsArg::Free => CellState::Free,
+            OracleCellsArg::Static => CellState::Static,
+            OracleCellsArg::Dynamic | OracleCellsArg::All => CellState::Dynamic,
+        })
+        .collect();
+    OracleCells::only(&states)
 }
 
 /// "known: a, b, …" (at most 12 names), for unknown-scene messages.
@@ -254,8 +295,12 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let mut oracle = if cli.oracle {
         let lab = Labeler::new(lab_cfg.clone())
             .with_context(|| format!("{}: section [labeler]", cli.config.display()))?;
-        eprintln!("evaluator: hybrid with the oracle corrector (ground truth at every cycle)");
-        Some(OracleCorrector::new(&db, lab))
+        let cells = oracle_cells(&cli.oracle_cells);
+        eprintln!(
+            "evaluator: hybrid with the oracle corrector (ground truth at every cycle, {})",
+            cells.name()
+        );
+        Some(OracleCorrector::new(&db, lab).with_cells(cells))
     } else {
         None
     };
@@ -314,12 +359,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     };
     let mut results = results;
     if oracle.is_some() {
+        let cells = oracle_cells(&cli.oracle_cells);
+        let label = if cells.is_all() {
+            "hybrid (oracle network)".to_owned()
+        } else {
+            format!("hybrid (oracle network, {})", cells.name())
+        };
         if let Some(m) = results.methods.get_mut(1) {
-            m.method = "hybrid (oracle network)".to_owned();
+            m.method = label.clone();
         }
-        results.notes.push(
-            "hybrid (oracle network): the corrector is the labeler's ground truth at every DOGM cycle (boxes interpolated between keyframes, one-hot, confidence 1) through the Table I fusion: the ceiling of the hybrid, not a learned result".to_owned(),
-        );
+        results.notes.push(format!(
+            "{label}: the corrector is the labeler's ground truth at every DOGM cycle (boxes interpolated between keyframes, one-hot, confidence 1) through the Table I fusion: the ceiling of the hybrid, not a learned result{}",
+            if cells.is_all() {
+                String::new()
+            } else {
+                format!(
+                    "; it answers on {} only and says \"unknown\" (no change) elsewhere",
+                    cells.name()
+                )
+            }
+        ));
     }
 
     std::fs::create_dir_all(&out_dir)
