@@ -146,3 +146,19 @@ fn breakdown_without_a_network_is_refused_before_any_run() -> std::io::Result<()
     assert_eq!(both.status.code(), Some(2));
     Ok(())
 }
+
+#[test]
+fn oracle_cells_needs_the_oracle_and_a_known_state() -> std::io::Result<()> {
+    // Argument errors are clap's: exit code 2, the offending flag or value named.
+    let out = evaluator(&["--oracle-cells", "dynamic"])?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
+    assert!(stderr.contains("--oracle"), "stderr: {stderr}");
+    let out = evaluator(&["--oracle", "--oracle-cells", "static,moving"])?;
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "stderr: {stderr}");
+    for needle in ["moving", "free", "dynamic"] {
+        assert!(stderr.contains(needle), "stderr lacks {needle:?}: {stderr}");
+    }
+    Ok(())
+}

@@ -13,26 +13,7 @@ use labeler::Labeler;
 
 #[test]
 fn oracle_corrector_improves_dynamic_cells_through_the_fusion() {
-    let tmp = tempfile::tempdir().expect("tempdir");
-    let f = e2e_tests::eval_fixture(
-        tmp.path(),
-        &[("labeler", "dynamic_outside_boxes", "static".into())],
-    )
-    .expect("tiny dataset and config");
-    let mut oracle = OracleCorrector::new(
-        &f.db,
-        Labeler::new(f.setup.labeler.clone()).expect("labeler config"),
-    );
-    // Every scene of the tiny set: five 3-s scenes, 30 keyframes.
-    let results = evaluate_dataset(
-        &f.db,
-        &f.names,
-        &f.eval,
-        f.run_settings(),
-        Some(&mut oracle),
-        |_, _| {},
-    )
-    .expect("evaluation");
+    let results = oracle_run(OracleCells::ALL);
     let [baseline, hybrid] = &results.methods[..] else {
         panic!(
             "expected baseline and hybrid, got {}",
@@ -73,7 +54,8 @@ fn oracle_corrector_improves_dynamic_cells_through_the_fusion() {
     );
 }
 
-/// Baseline and hybrid results of an oracle restricted to `cells`, on every scene of the tiny set.
+/// Baseline and hybrid results of an oracle restricted to `cells`, on every scene of the tiny set
+/// (five 3-s scenes, 30 keyframes).
 fn oracle_run(cells: OracleCells) -> evaluator::Results {
     let tmp = tempfile::tempdir().expect("tempdir");
     let f = e2e_tests::eval_fixture(
