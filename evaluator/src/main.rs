@@ -105,11 +105,12 @@ fn oracle_cells(args: &[OracleCellsArg]) -> OracleCells {
     }
     let states: Vec<CellState> = args
         .iter()
-        .map(|a| match a {
-            OracleCellsArg::Unknown => CellState::Unknown,
-            OracleCellsArg::Free => CellState::Free,
-            OracleCellsArg::Static => CellState::Static,
-            OracleCellsArg::Dynamic | OracleCellsArg::All => CellState::Dynamic,
+        .filter_map(|a| match a {
+            OracleCellsArg::All => None,
+            OracleCellsArg::Unknown => Some(CellState::Unknown),
+            OracleCellsArg::Free => Some(CellState::Free),
+            OracleCellsArg::Static => Some(CellState::Static),
+            OracleCellsArg::Dynamic => Some(CellState::Dynamic),
         })
         .collect();
     OracleCells::only(&states)
@@ -409,4 +410,26 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             .join(", ")
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use dogm_core::grid::CellState;
+
+    #[test]
+    fn oracle_cells_maps_the_listed_states() {
+        use OracleCellsArg::*;
+        assert_eq!(
+            oracle_cells(&[Free, Static]),
+            OracleCells::only(&[CellState::Free, CellState::Static])
+        );
+        assert_eq!(
+            oracle_cells(&[Dynamic]),
+            OracleCells::only(&[CellState::Dynamic])
+        );
+        assert!(oracle_cells(&[Dynamic, All]).is_all(), "`all` wins");
+        assert!(oracle_cells(&[]).is_all());
+        assert!(!oracle_cells(&[Unknown]).answers(CellState::Free as u8));
+    }
 }

@@ -14,8 +14,9 @@
 //!
 //! [`OracleCells`] splits the ceiling by the DOGM's state: the oracle may answer with the ground
 //! truth only on the cells the DOGM calls, say, dynamic (what correcting its dynamic answers —
-//! Table I's D → S flips — is worth), static (S → D) or free (F → S/D near a detection). Elsewhere it answers "unknown" with confidence 1, which Table I's U column never
-//! acts on (the cell keeps its DOGM state whatever view the answer is resampled from).
+//! Table I's D → S flips — is worth), static (S → D) or free (F → S/D near a detection).
+//! Elsewhere it answers "unknown" with confidence 1, which Table I's U column never acts on (the
+//! cell keeps its DOGM state whatever view the answer is resampled from).
 
 use dogm_core::corrector::Corrector;
 use dogm_core::dataset::{NuScenes, boxes_at};
