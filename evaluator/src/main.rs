@@ -293,10 +293,10 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             eval_cfg.split
         );
     }
+    let cells = oracle_cells(&cli.oracle_cells);
     let mut oracle = if cli.oracle {
         let lab = Labeler::new(lab_cfg.clone())
             .with_context(|| format!("{}: section [labeler]", cli.config.display()))?;
-        let cells = oracle_cells(&cli.oracle_cells);
         eprintln!(
             "evaluator: hybrid with the oracle corrector (ground truth at every cycle, {})",
             cells.name()
@@ -360,7 +360,6 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     };
     let mut results = results;
     if oracle.is_some() {
-        let cells = oracle_cells(&cli.oracle_cells);
         let label = if cells.is_all() {
             "hybrid (oracle network)".to_owned()
         } else {

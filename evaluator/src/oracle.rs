@@ -76,12 +76,7 @@ impl OracleCells {
         let names: Vec<&str> = CellState::ALL
             .iter()
             .filter(|s| self.by_state[s.index()])
-            .map(|s| match s {
-                CellState::Unknown => "unknown",
-                CellState::Free => "free",
-                CellState::Static => "static",
-                CellState::Dynamic => "dynamic",
-            })
+            .map(|s| s.name())
             .collect();
         match names.as_slice() {
             [] => "no cells".to_owned(),

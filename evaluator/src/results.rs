@@ -630,21 +630,26 @@ mod tests {
         let notes = data_notes(&[base, hyb], &eval);
         assert_eq!(notes.len(), 3, "{notes:?}");
         assert!(notes[0].contains("class truck"), "{}", notes[0]);
-        assert!(
-            notes[1].contains("adult (122 GT)") && !notes[1].contains("bicycle"),
-            "{}",
-            notes[1]
-        );
-        assert!(
-            notes[1].contains("false positive for this one"),
-            "{}",
-            notes[1]
+        assert_note(
+            &notes[1],
+            &["adult (122 GT)", "false positive for this one"],
+            &["bicycle"],
         );
         assert!(
             notes[2].ends_with("2/4 of the mean AP of car, bicycle"),
             "{}",
             notes[2]
         );
+    }
+
+    /// `note` contains every one of `has` and none of `lacks`.
+    fn assert_note(note: &str, has: &[&str], lacks: &[&str]) {
+        for h in has {
+            assert!(note.contains(h), "lacks {h:?}: {note}");
+        }
+        for l in lacks {
+            assert!(!note.contains(l), "contains {l:?}: {note}");
+        }
     }
 
     #[test]
@@ -655,11 +660,7 @@ mod tests {
         let hyb = method(&[("adult", 0.0, 122), ("car", 0.17, 137)]);
         let notes = data_notes(&[base, hyb], &eval);
         assert_eq!(notes.len(), 2, "{notes:?}");
-        assert!(
-            notes[0].contains("adult (122 GT)") && !notes[0].contains("car"),
-            "{}",
-            notes[0]
-        );
+        assert_note(&notes[0], &["adult (122 GT)"], &["car"]);
         assert!(
             notes[1].ends_with("1/2 of the mean AP of car"),
             "{}",
