@@ -9,7 +9,9 @@
 //! recall_precision_dist_m = 2.0       # threshold of the reported R and P (devkit dist_th_tp)
 //! dynamic_speed_mps = 0.5             # Table III: GT objects with speed > 0.5 m/s
 //! nan_velocity = "static"             # GT objects without velocity: "static" | "dynamic" | "ignore"
-//! prediction_classes = "every_class"  # "every_class" | "labelled"
+//! prediction_classes = "every_class"  # "every_class" | "labelled" | "speed_prior"
+//! class_prior_split = "train"         # speed_prior: split whose annotations fit p(class | speed)
+//! min_std_ln_speed = 0.1              # speed_prior: floor of each class's σ of ln(speed)
 //! drop_gt_without_points = true       # devkit: drop GT with num_lidar_pts + num_radar_pts == 0
 //! bike_rack_filter = true             # devkit: drop bicycles/motorcycles inside bicycle racks
 //! split = "val"
@@ -32,6 +34,10 @@ pub enum PredictionClasses {
     EveryClass,
     /// A prediction with a class counts for that class only; one without counts for every class.
     Labelled,
+    /// Every prediction is a candidate for every class, scored `confidence × p(class | speed)`
+    /// with a speed model fitted on `class_prior_split` ([`crate::class_prior`]; [D], beyond the
+    /// paper).
+    SpeedPrior,
 }
 
 /// One evaluated class: a name and the dataset categories it covers.
@@ -90,6 +96,11 @@ pub struct EvalConfig {
     pub nan_velocity: NanVelocity,
     /// How class-agnostic predictions are scored per class. Default `every_class`.
     pub prediction_classes: PredictionClasses,
+    /// `speed_prior` only: the split whose annotations fit `p(class | speed)`; must not be the
+    /// evaluated split. Default `"train"`.
+    pub class_prior_split: String,
+    /// `speed_prior` only: floor of each class's standard deviation of `ln(speed)`. Default 0.1.
+    pub min_std_ln_speed: f64,
     /// Drop GT objects whose lidar + radar point count is 0 (devkit filter; objects without a
     /// count are kept). Default `true`.
     pub drop_gt_without_points: bool,
@@ -119,6 +130,8 @@ impl Default for EvalConfig {
             dynamic_speed_mps: 0.5,
             nan_velocity: NanVelocity::Static,
             prediction_classes: PredictionClasses::EveryClass,
+            class_prior_split: "train".to_owned(),
+            min_std_ln_speed: 0.1,
             drop_gt_without_points: true,
             bike_rack_filter: true,
             classes: paper_classes(),
@@ -209,6 +222,23 @@ impl EvalConfig {
         if self.split.is_empty() {
             return Err(invalid("split", "must not be empty".into()));
         }
+        if self.prediction_classes == PredictionClasses::SpeedPrior {
+            if self.class_prior_split.is_empty() || self.class_prior_split == self.split {
+                return Err(invalid(
+                    "class_prior_split",
+                    format!(
+                        "speed_prior must be fitted on another split than the evaluated one ({:?}), got {:?}",
+                        self.split, self.class_prior_split
+                    ),
+                ));
+            }
+            if !(self.min_std_ln_speed.is_finite() && self.min_std_ln_speed > 0.0) {
+                return Err(invalid(
+                    "min_std_ln_speed",
+                    format!("must be > 0, got {}", self.min_std_ln_speed),
+                ));
+            }
+        }
         Ok(())
     }
 }
@@ -260,6 +290,22 @@ mod tests {
                     ..Default::default()
                 },
                 "eval.classes",
+            ),
+            (
+                EvalConfig {
+                    prediction_classes: PredictionClasses::SpeedPrior,
+                    class_prior_split: "val".into(),
+                    ..Default::default()
+                },
+                "eval.class_prior_split",
+            ),
+            (
+                EvalConfig {
+                    prediction_classes: PredictionClasses::SpeedPrior,
+                    min_std_ln_speed: 0.0,
+                    ..Default::default()
+                },
+                "eval.min_std_ln_speed",
             ),
         ];
         for (c, key) in cases {

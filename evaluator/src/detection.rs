@@ -10,7 +10,8 @@
 //!   world-aligned, so the square does not turn with the ego and Table III covers exactly the
 //!   cells of Table II). Predictions inside the map are candidates; with `prediction_classes = every_class` every prediction is a
 //!   candidate for every class (the DOGM's objects have no class), so per-class precision is low by
-//!   construction. AP = mean of the devkit AP over `dist_ths_m`; mAP = mean over classes.
+//!   construction; `speed_prior` keeps every candidate but scores it `confidence × p(class |
+//!   speed)` ([`crate::class_prior`]). AP = mean of the devkit AP over `dist_ths_m`; mAP = mean over classes.
 //! - **all dynamic** (class-agnostic): GT = every dynamic object of any configured class, all
 //!   predictions, matching ignores the class.
 //! - **Table IV**: the `table4_class` (car) at any speed (NaN speed included unless `ignore`):
@@ -31,8 +32,16 @@ use labeler::{LabelBox, NanVelocity};
 use serde::{Deserialize, Serialize};
 
 use crate::ap::{GtPoint, PredPoint, accumulate, calc_ap};
+use crate::class_prior::SpeedClassPrior;
 use crate::config::{ClassDef, EvalConfig, PredictionClasses};
 use crate::error::EvalError;
+
+fn invalid_prior(message: String) -> EvalError {
+    EvalError::Config(dogm_core::error::ConfigError::Invalid {
+        key: "eval.prediction_classes".into(),
+        message,
+    })
+}
 
 /// Category of bicycle racks in nuScenes.
 pub const BIKE_RACK_CATEGORY: &str = "static_object.bicycle_rack";
@@ -143,7 +152,7 @@ fn in_grid(spec: &GridSpec, frame: &GridFrame, xy: [f64; 2]) -> bool {
 }
 
 /// Whether a GT speed counts as dynamic (`None`: the object is ignored entirely).
-fn is_dynamic(speed_mps: f32, cfg: &EvalConfig) -> Option<bool> {
+pub(crate) fn is_dynamic(speed_mps: f32, cfg: &EvalConfig) -> Option<bool> {
     if speed_mps.is_nan() {
         match cfg.nan_velocity {
             NanVelocity::Static => Some(false),
@@ -164,11 +173,13 @@ struct Row<'a> {
     rack_preds: bool,
     /// Class a labelled prediction must carry (`None`: any).
     pred_class: Option<&'a str>,
+    /// Index of the row's class in `[eval] classes` (`None`: the class-agnostic row).
+    class_index: Option<usize>,
     speed: SpeedFilter,
 }
 
 impl<'a> Row<'a> {
-    fn of_class(c: &'a ClassDef, speed: SpeedFilter) -> Self {
+    fn of_class(c: &'a ClassDef, class_index: usize, speed: SpeedFilter) -> Self {
         let cats: BTreeSet<&str> = c.categories.iter().map(String::as_str).collect();
         Row {
             name: c.name.clone(),
@@ -180,6 +191,7 @@ impl<'a> Row<'a> {
             categories: cats,
             rack_preds: c.bike_rack,
             pred_class: Some(c.name.as_str()),
+            class_index: Some(class_index),
             speed,
         }
     }
@@ -190,6 +202,7 @@ fn points_for_row(
     samples: &[SampleDetections],
     spec: &GridSpec,
     cfg: &EvalConfig,
+    prior: Option<&SpeedClassPrior>,
 ) -> (Vec<GtPoint>, Vec<PredPoint>) {
     let mut gts = Vec::new();
     let mut preds = Vec::new();
@@ -240,10 +253,17 @@ fn points_for_row(
             if row.rack_preds && in_rack(p.center_m) {
                 continue;
             }
+            let class_share = match (prior, row.class_index) {
+                (Some(prior), Some(ci)) => {
+                    let speed = p.velocity_mps[0].hypot(p.velocity_mps[1]);
+                    prior.posterior(speed).get(ci).copied().unwrap_or(0.0)
+                }
+                _ => 1.0,
+            };
             preds.push(PredPoint {
                 sample: si,
                 xy_m: p.center_m,
-                score: p.score,
+                score: p.score * class_share,
             });
         }
     }
@@ -255,9 +275,10 @@ fn score_row(
     samples: &[SampleDetections],
     spec: &GridSpec,
     cfg: &EvalConfig,
+    prior: Option<&SpeedClassPrior>,
     thresholds: &[f64],
 ) -> ClassAp {
-    let (gts, preds) = points_for_row(row, samples, spec, cfg);
+    let (gts, preds) = points_for_row(row, samples, spec, cfg, prior);
     let ap_by_threshold: Vec<ThresholdAp> = thresholds
         .iter()
         .map(|&t| ThresholdAp {
@@ -301,23 +322,45 @@ pub fn validate_scores(samples: &[SampleDetections]) -> Result<(), EvalError> {
     Ok(())
 }
 
-/// Computes Tables III and IV over all keyframes (see module doc).
+/// Computes Tables III and IV over all keyframes (see module doc). `prior` is the fitted class
+/// prior that `prediction_classes = "speed_prior"` needs (and other modes ignore).
 pub fn detection_metrics(
     samples: &[SampleDetections],
     spec: &GridSpec,
     cfg: &EvalConfig,
+    prior: Option<&SpeedClassPrior>,
 ) -> Result<DetectionResults, EvalError> {
     cfg.validate()?;
     validate_scores(samples)?;
+    let prior = match (cfg.prediction_classes, prior) {
+        (PredictionClasses::SpeedPrior, Some(p)) => {
+            let names: Vec<&str> = p.classes.iter().map(|c| c.name.as_str()).collect();
+            let want: Vec<&str> = cfg.classes.iter().map(|c| c.name.as_str()).collect();
+            if names != want {
+                return Err(invalid_prior(format!(
+                    "the class prior was fitted for the classes {names:?}, the config has {want:?}"
+                )));
+            }
+            Some(p)
+        }
+        (PredictionClasses::SpeedPrior, None) => {
+            return Err(invalid_prior(
+                "\"speed_prior\" needs a class prior fitted on eval.class_prior_split (evaluator::runner::evaluate_dataset fits it)".to_owned(),
+            ));
+        }
+        _ => None,
+    };
     let classes: Vec<ClassAp> = cfg
         .classes
         .iter()
-        .map(|c| {
+        .enumerate()
+        .map(|(i, c)| {
             score_row(
-                &Row::of_class(c, SpeedFilter::Dynamic),
+                &Row::of_class(c, i, SpeedFilter::Dynamic),
                 samples,
                 spec,
                 cfg,
+                prior,
                 &cfg.dist_ths_m,
             )
         })
@@ -338,23 +381,25 @@ pub fn detection_metrics(
             .collect(),
         rack_preds: false,
         pred_class: None,
+        class_index: None,
         speed: SpeedFilter::Dynamic,
     };
-    let all_dynamic = score_row(&all, samples, spec, cfg, &cfg.dist_ths_m);
-    let t4_class = cfg
+    let all_dynamic = score_row(&all, samples, spec, cfg, prior, &cfg.dist_ths_m);
+    let (t4_index, t4_class) = cfg
         .classes
         .iter()
-        .find(|c| c.name == cfg.table4_class)
+        .enumerate()
+        .find(|(_, c)| c.name == cfg.table4_class)
         .ok_or_else(|| {
             EvalError::Config(dogm_core::error::ConfigError::Invalid {
                 key: "eval.table4_class".into(),
                 message: format!("{:?} is not a configured class", cfg.table4_class),
             })
         })?;
-    let t4_row = Row::of_class(t4_class, SpeedFilter::Any);
-    let mut table4 = score_row(&t4_row, samples, spec, cfg, &cfg.dist_ths_m);
+    let t4_row = Row::of_class(t4_class, t4_index, SpeedFilter::Any);
+    let mut table4 = score_row(&t4_row, samples, spec, cfg, prior, &cfg.dist_ths_m);
     table4.name = format!("{} (all speeds)", t4_class.name);
-    let (g4, p4) = points_for_row(&t4_row, samples, spec, cfg);
+    let (g4, p4) = points_for_row(&t4_row, samples, spec, cfg, prior);
     let table4_ap4 = calc_ap(
         &accumulate(&g4, &p4, AP4_DIST_M),
         cfg.min_recall,

@@ -13,10 +13,13 @@
 //!   `results.json`, and the nuScenes submission `detections.json`;
 //! - [`breakdown`]: the open-loop breakdown of a network (alone and through Table I, on the
 //!   baseline's maps), grouped by what the fusion can change;
+//! - [`class_prior`]: `p(class | speed)` for the class-free DOGM objects (`prediction_classes =
+//!   "speed_prior"`, beyond the paper);
 //! - [`config`]: the `[eval]` section ([`EvalConfig`]).
 
 pub mod ap;
 pub mod breakdown;
+pub mod class_prior;
 pub mod config;
 pub mod detection;
 pub mod error;

@@ -309,6 +309,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     let runs_total = names.len() * if with_hybrid { 2 } else { 1 };
     let bar = progress_bar(runs_total, "evaluating", "scene runs");
     let setup = EvalSetup {
+        class_prior: None,
         grid,
         eval: eval_cfg.clone(),
         labeler: lab_cfg,

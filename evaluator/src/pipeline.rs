@@ -16,7 +16,8 @@ use dogm_core::grid::{EgoPose2, GridFrame, GridSpec};
 use labeler::{GtLabels, LabelStats, Labeler, LabelerConfig};
 use serde::{Deserialize, Serialize};
 
-use crate::config::EvalConfig;
+use crate::class_prior::SpeedClassPrior;
+use crate::config::{EvalConfig, PredictionClasses};
 use crate::detection::{GtObject, PredObject, SampleDetections, detection_metrics};
 use crate::error::{EvalError, RunError};
 use crate::grid_metrics::ConfusionMatrix;
@@ -92,6 +93,9 @@ pub struct EvalSetup {
     pub config_text: String,
     /// Data description for the report (dataroot, version, split).
     pub dataset: String,
+    /// The fitted class prior `prediction_classes = "speed_prior"` needs (`None` otherwise;
+    /// [`crate::runner::evaluate_dataset`] fits it when it is missing).
+    pub class_prior: Option<SpeedClassPrior>,
 }
 
 /// Labels one keyframe: the baseline map's labels corrected with the keyframe's (world) boxes.
@@ -225,7 +229,12 @@ where
     }
     let mut method_results = Vec::with_capacity(accs.len());
     for acc in accs {
-        let detection = detection_metrics(&acc.samples, &setup.grid, &setup.eval)?;
+        let detection = detection_metrics(
+            &acc.samples,
+            &setup.grid,
+            &setup.eval,
+            setup.class_prior.as_ref(),
+        )?;
         method_results.push(MethodResults {
             method: acc.method.name().to_owned(),
             grid: acc.confusion.metrics(),
@@ -235,6 +244,15 @@ where
         });
     }
     let mut notes = policy_notes(&setup.grid, &setup.eval, &setup.labeler);
+    if let (PredictionClasses::SpeedPrior, Some(p)) =
+        (setup.eval.prediction_classes, &setup.class_prior)
+    {
+        notes.push(format!(
+            "class prior p(class | speed), fitted on the dynamic annotations of split {:?}: {}",
+            p.split,
+            p.describe()
+        ));
+    }
     notes.extend(data_notes(&method_results, &setup.eval));
     Ok(Results {
         methods: method_results,
@@ -247,5 +265,6 @@ where
         notes,
         config_text: setup.config_text.clone(),
         dataset: setup.dataset.clone(),
+        class_prior: setup.class_prior.clone(),
     })
 }

@@ -19,6 +19,7 @@ use labeler::{LabelStats, LabelerConfig};
 use serde::Serialize;
 use serde_json::json;
 
+use crate::class_prior::SpeedClassPrior;
 use crate::config::{EvalConfig, PredictionClasses};
 use crate::detection::{ClassAp, DetectionResults, SampleDetections};
 use crate::error::EvalError;
@@ -64,6 +65,8 @@ pub struct Results {
     pub config_text: String,
     /// Where the data came from (dataroot, version, split).
     pub dataset: String,
+    /// The fitted class prior of `prediction_classes = "speed_prior"` (`None` otherwise).
+    pub class_prior: Option<SpeedClassPrior>,
 }
 
 /// The policy notes for a run (see [`Results::notes`]).
@@ -74,6 +77,9 @@ pub fn policy_notes(grid: &GridSpec, eval: &EvalConfig, lab: &LabelerConfig) -> 
         }
         PredictionClasses::Labelled => {
             "predictions with a class count for that class only, unlabelled ones for every class (eval.prediction_classes = \"labelled\")"
+        }
+        PredictionClasses::SpeedPrior => {
+            "class-agnostic predictions, each a candidate for every class with score confidence × p(class | speed), a Gaussian naive Bayes over ln(speed) fitted on another split (eval.prediction_classes = \"speed_prior\"; beyond the paper)"
         }
     };
     vec![
@@ -154,6 +160,9 @@ pub fn data_notes(methods: &[MethodResults], eval: &EvalConfig) -> Vec<String> {
                 "; with class-agnostic predictions every prediction that lands on another class's object is a false positive for this one"
             }
             PredictionClasses::Labelled => "",
+            PredictionClasses::SpeedPrior => {
+                "; every prediction is a candidate for this class too, ranked by confidence × p(class | speed)"
+            }
         };
         notes.push(format!(
             "AP 0 for every method although GT exists: {} — at every threshold, precision stays at or below min_precision {} wherever recall exceeds min_recall {} (or recall never does){why}",
@@ -465,11 +474,16 @@ pub const MAX_BOXES_PER_SAMPLE: usize = 500;
 ///
 /// Each prediction is emitted once per devkit detection name of the configured classes (with
 /// `every_class`, a class-agnostic centre becomes a candidate of every class there too; with
-/// `labelled`, a labelled prediction only under its class's names). Translation = `[x, y, 0]`
+/// `labelled`, a labelled prediction only under its class's names; with `speed_prior` and its
+/// `prior`, under every name with the score `confidence × p(class | speed)`). Translation = `[x, y, 0]`
 /// global; the DOGM has no extent or heading, so `size` is a nominal `[1, 1, 1]` m and `rotation`
 /// the yaw of the velocity (identity when not moving) — centre-distance AP ignores both.
 /// Per sample, the highest-scoring [`MAX_BOXES_PER_SAMPLE`] boxes are kept.
-pub fn submission_json(samples: &[SampleDetections], cfg: &EvalConfig) -> serde_json::Value {
+pub fn submission_json(
+    samples: &[SampleDetections],
+    cfg: &EvalConfig,
+    prior: Option<&SpeedClassPrior>,
+) -> serde_json::Value {
     let class_names: Vec<(String, Vec<&'static str>)> = cfg
         .classes
         .iter()
@@ -506,9 +520,26 @@ pub fn submission_json(samples: &[SampleDetections], cfg: &EvalConfig) -> serde_
                 0.0
             };
             let rotation = [(0.5 * yaw).cos(), 0.0, 0.0, (0.5 * yaw).sin()];
+            let posterior = match (cfg.prediction_classes, prior) {
+                (PredictionClasses::SpeedPrior, Some(prior)) => Some(prior.posterior(speed)),
+                _ => None,
+            };
             for name in names {
+                // A devkit name's share: the largest of the classes that emit it.
+                let score = match &posterior {
+                    Some(post) => {
+                        p.score
+                            * class_names
+                                .iter()
+                                .zip(post)
+                                .filter(|((_, v), _)| v.contains(&name))
+                                .map(|(_, &q)| q)
+                                .fold(0.0, f64::max)
+                    }
+                    None => p.score,
+                };
                 boxes.push((
-                    p.score,
+                    score,
                     json!({
                         "sample_token": s.sample_token,
                         "translation": [p.center_m[0], p.center_m[1], 0.0],
@@ -516,7 +547,7 @@ pub fn submission_json(samples: &[SampleDetections], cfg: &EvalConfig) -> serde_
                         "rotation": rotation,
                         "velocity": p.velocity_mps,
                         "detection_name": name,
-                        "detection_score": p.score,
+                        "detection_score": score,
                         "attribute_name": "",
                     }),
                 ));
@@ -566,8 +597,11 @@ pub fn write_outputs(r: &Results, dir: &Path) -> Result<Vec<PathBuf>, EvalError>
             format!("detections_{}.json", m.method)
         };
         let p = dir.join(name);
-        dogm_core::io::write_json_atomic(&p, &submission_json(&m.samples, &r.eval_config))
-            .map_err(io_err(&p))?;
+        dogm_core::io::write_json_atomic(
+            &p,
+            &submission_json(&m.samples, &r.eval_config, r.class_prior.as_ref()),
+        )
+        .map_err(io_err(&p))?;
         written.push(p);
     }
     Ok(written)

@@ -3,10 +3,12 @@
 //! trainer's per-stage validation both call [`evaluate_dataset`], so they score exactly alike.
 
 use dogm_core::corrector::Corrector;
-use dogm_core::dataset::{CycleConfig, NuScenes, scene_keyframes};
+use dogm_core::dataset::{CycleConfig, NuScenes, scene_keyframes, split_scenes};
 use dogm_core::filter::{DetectedObject, DogmParams};
 use labeler::drive::{DriveOptions, annotation_box, run_scene};
 
+use crate::class_prior::SpeedClassPrior;
+use crate::config::{EvalConfig, PredictionClasses};
 use crate::detection::{GtObject, PredObject};
 use crate::error::{EvalError, RunError};
 use crate::pipeline::{EvalSetup, KeyframeGt, KeyframeRun, Method, SceneGt, evaluate};
@@ -55,6 +57,29 @@ pub fn scenes_gt(db: &NuScenes, names: &[String]) -> Result<Vec<SceneGt>, RunErr
     Ok(scenes)
 }
 
+/// Fits `p(class | speed)` ([`SpeedClassPrior`]) on the annotations of every keyframe of the
+/// scenes of `[eval] class_prior_split`.
+pub fn fit_class_prior(db: &NuScenes, cfg: &EvalConfig) -> Result<SpeedClassPrior, EvalError> {
+    cfg.validate()?;
+    let split = cfg.class_prior_split.as_str();
+    let wrap = |source: RunError| EvalError::Run {
+        scene: format!("split {split}"),
+        method: "class prior".to_owned(),
+        source,
+    };
+    let names = split_scenes(db, split).map_err(|e| wrap(Box::new(e)))?;
+    let scenes = scenes_gt(db, &names).map_err(wrap)?;
+    SpeedClassPrior::fit(
+        cfg,
+        split,
+        scenes
+            .iter()
+            .flat_map(|s| &s.keyframes)
+            .flat_map(|k| &k.objects)
+            .map(|o| &o.footprint),
+    )
+}
+
 /// The DOGM run settings shared by both methods.
 #[derive(Debug, Clone, Copy)]
 pub struct RunSettings<'a> {
@@ -81,6 +106,18 @@ pub fn evaluate_dataset(
         method: "ground truth".to_owned(),
         source,
     })?;
+    let fitted;
+    let setup = if setup.eval.prediction_classes == PredictionClasses::SpeedPrior
+        && setup.class_prior.is_none()
+    {
+        fitted = EvalSetup {
+            class_prior: Some(fit_class_prior(db, &setup.eval)?),
+            ..setup.clone()
+        };
+        &fitted
+    } else {
+        setup
+    };
     let with_hybrid = corrector.is_some();
     let grid = setup.grid;
     evaluate(

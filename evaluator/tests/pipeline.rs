@@ -85,6 +85,7 @@ fn setup() -> EvalSetup {
         labeler: LabelerConfig::default(),
         config_text: "# test\n".into(),
         dataset: "hand-made".into(),
+        class_prior: None,
     }
 }
 
@@ -327,4 +328,68 @@ fn inconsistent_runs_are_typed_errors() {
         evaluate(&s, &[], false, |_, _| -> Result<_, RunError> { Ok(vec![]) }),
         Err(EvalError::Empty(_))
     ));
+}
+
+#[test]
+fn speed_prior_ranks_each_class_by_its_speed_model() -> R {
+    use evaluator::PredictionClasses;
+    use evaluator::class_prior::SpeedClassPrior;
+    let mut s = setup();
+    s.eval.prediction_classes = PredictionClasses::SpeedPrior;
+    let run = |_: &SceneGt, _: Method| -> Result<Vec<KeyframeRun>, RunError> {
+        let mut r = baseline_run();
+        // p1 (near the moving car) at the car's speed, p2 (near the adult) at a walking pace.
+        r.objects[0].velocity_mps = [3.0, 0.0];
+        r.objects[1].velocity_mps = [0.0, 1.2];
+        Ok(vec![r])
+    };
+    // Without a fitted prior the mode is refused, naming the key.
+    match evaluate(&s, &[scene()], false, run) {
+        Err(EvalError::Config(dogm_core::error::ConfigError::Invalid { key, .. })) => {
+            assert_eq!(key, "eval.prediction_classes")
+        }
+        other => panic!("expected Invalid, got {other:?}"),
+    }
+    // Fitted on this scene's own annotations (cars at 3 and 5 m/s, an adult at 1.2, bicycles at 2).
+    let boxes: Vec<LabelBox> = objects().into_iter().map(|o| o.footprint).collect();
+    s.class_prior = Some(SpeedClassPrior::fit(&s.eval, "hand-made", &boxes)?);
+    let res = evaluate(&s, &[scene()], false, run)?;
+    let d = &res.methods[0].detection;
+    let ap = |n: &str| d.classes.iter().find(|c| c.name == n).map(|c| c.ap);
+    // car: p1 still first (p2's car share is ~0) → 80.5/81 per threshold, as with every_class.
+    assert!(close(ap("car").unwrap_or(f64::NAN), 80.5 / 81.0));
+    // adult: p2 is now ranked first for the adult at every threshold; 0.5 m: no TP; 1, 2, 4 m:
+    // TP then FP → 80.5/81 each (every_class: 0.2 at 1 and 2 m, see tables_match_the_hand_derivation).
+    let adult = 3.0 * 80.5 / 81.0 / 4.0;
+    assert!(
+        close(ap("adult").unwrap_or(f64::NAN), adult),
+        "{:?}",
+        ap("adult")
+    );
+    // Every prediction is still a candidate for every class: R/P and the class-free row unchanged.
+    assert!(d.classes.iter().all(|c| c.n_pred == 2));
+    assert_eq!(d.classes[0].precision, Some(0.5));
+    assert!(close(d.all_dynamic.ap, (23.0 + 3.0 * 56.0) / 90.0 / 4.0));
+    assert!(
+        res.notes
+            .iter()
+            .any(|n| n.contains("class prior p(class | speed)") && n.contains("adult n = 1"))
+    );
+    // The submission scores each devkit name by its class's share.
+    let dir = tempfile::tempdir()?;
+    write_outputs(&res, dir.path())?;
+    let sub: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(
+        dir.path().join("detections.json"),
+    )?)?;
+    let boxes = sub["results"]["tok0"].as_array().ok_or("no results")?;
+    let score = |x: f64, name: &str| {
+        boxes
+            .iter()
+            .find(|b| b["translation"][0] == x && b["detection_name"] == name)
+            .and_then(|b| b["detection_score"].as_f64())
+            .unwrap_or(f64::NAN)
+    };
+    assert!(score(2.0, "pedestrian") > 0.49 && score(2.0, "car") < 0.01);
+    assert!(score(1.2, "car") > 0.8 && score(1.2, "pedestrian") < 0.01);
+    Ok(())
 }

@@ -95,6 +95,7 @@ pub fn eval_fixture(
     let setup = RunSetup::from_file(file)?;
     let db = NuScenes::load(&root, &version)?;
     let eval = EvalSetup {
+        class_prior: None,
         grid: setup.grid,
         eval: setup.eval.clone(),
         labeler: setup.labeler.clone(),

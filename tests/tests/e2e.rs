@@ -147,6 +147,7 @@ fn train_evaluate_and_resume() {
         full.device.device().expect("device"),
     );
     let eval_setup = EvalSetup {
+        class_prior: None,
         grid: full.grid,
         eval: full.eval.clone(),
         labeler: full.labeler.clone(),

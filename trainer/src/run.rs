@@ -494,6 +494,7 @@ pub fn run(setup: &RunSetup, opts: &RunOptions) -> Result<RunSummary, TrainError
         let model = state.inference_model();
         let mut corrector = make_corrector(setup, model.clone(), &weights, &device);
         let eval_setup = EvalSetup {
+            class_prior: None,
             grid: setup.grid,
             eval: setup.eval.clone(),
             labeler: setup.labeler.clone(),
