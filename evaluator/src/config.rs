@@ -143,7 +143,8 @@ impl Default for EvalConfig {
     }
 }
 
-fn invalid(key: &str, message: String) -> ConfigError {
+/// The error for a bad `[eval] <key>` (the key is named with its section).
+pub(crate) fn invalid(key: &str, message: String) -> ConfigError {
     ConfigError::Invalid {
         key: format!("eval.{key}"),
         message,

@@ -33,15 +33,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::ap::{GtPoint, PredPoint, accumulate, calc_ap};
 use crate::class_prior::SpeedClassPrior;
-use crate::config::{ClassDef, EvalConfig, PredictionClasses};
+use crate::config::{ClassDef, EvalConfig, PredictionClasses, invalid};
 use crate::error::EvalError;
-
-fn invalid_prior(message: String) -> EvalError {
-    EvalError::Config(dogm_core::error::ConfigError::Invalid {
-        key: "eval.prediction_classes".into(),
-        message,
-    })
-}
 
 /// Category of bicycle racks in nuScenes.
 pub const BIKE_RACK_CATEGORY: &str = "static_object.bicycle_rack";
@@ -69,6 +62,13 @@ pub struct PredObject {
     pub score: f64,
     /// Class name if the method assigns one (the DOGM does not).
     pub class: Option<String>,
+}
+
+impl PredObject {
+    /// Speed over ground (m/s).
+    pub fn speed_mps(&self) -> f64 {
+        self.velocity_mps[0].hypot(self.velocity_mps[1])
+    }
 }
 
 /// Ground truth and predictions of one keyframe.
@@ -202,7 +202,7 @@ fn points_for_row(
     samples: &[SampleDetections],
     spec: &GridSpec,
     cfg: &EvalConfig,
-    prior: Option<&SpeedClassPrior>,
+    shares: Option<&ClassShares>,
 ) -> (Vec<GtPoint>, Vec<PredPoint>) {
     let mut gts = Vec::new();
     let mut preds = Vec::new();
@@ -240,7 +240,7 @@ fn points_for_row(
                 xy_m: b.center_m,
             });
         }
-        for p in &s.preds {
+        for (pi, p) in s.preds.iter().enumerate() {
             if !in_grid(spec, &s.frame, p.center_m) {
                 continue;
             }
@@ -253,11 +253,8 @@ fn points_for_row(
             if row.rack_preds && in_rack(p.center_m) {
                 continue;
             }
-            let class_share = match (prior, row.class_index) {
-                (Some(prior), Some(ci)) => {
-                    let speed = p.velocity_mps[0].hypot(p.velocity_mps[1]);
-                    prior.posterior(speed).get(ci).copied().unwrap_or(0.0)
-                }
+            let class_share = match (shares, row.class_index) {
+                (Some(shares), Some(ci)) => shares[si][pi][ci],
                 _ => 1.0,
             };
             preds.push(PredPoint {
@@ -275,10 +272,10 @@ fn score_row(
     samples: &[SampleDetections],
     spec: &GridSpec,
     cfg: &EvalConfig,
-    prior: Option<&SpeedClassPrior>,
+    shares: Option<&ClassShares>,
     thresholds: &[f64],
 ) -> ClassAp {
-    let (gts, preds) = points_for_row(row, samples, spec, cfg, prior);
+    let (gts, preds) = points_for_row(row, samples, spec, cfg, shares);
     let ap_by_threshold: Vec<ThresholdAp> = thresholds
         .iter()
         .map(|&t| ThresholdAp {
@@ -322,6 +319,40 @@ pub fn validate_scores(samples: &[SampleDetections]) -> Result<(), EvalError> {
     Ok(())
 }
 
+/// `p(class | speed)` of every prediction: `[sample][prediction][class]`.
+type ClassShares = Vec<Vec<Vec<f64>>>;
+
+/// The class prior the config's `prediction_classes` needs: `Some` for `speed_prior` (an error
+/// if it is missing or fitted for other classes), `None` for the other modes (which ignore it).
+/// [`crate::pipeline::evaluate`] calls it before any scene runs, [`detection_metrics`] again.
+pub fn checked_prior<'a>(
+    cfg: &EvalConfig,
+    prior: Option<&'a SpeedClassPrior>,
+) -> Result<Option<&'a SpeedClassPrior>, EvalError> {
+    match (cfg.prediction_classes, prior) {
+        (PredictionClasses::SpeedPrior, Some(p)) => {
+            let names: Vec<&str> = p.classes.iter().map(|c| c.name.as_str()).collect();
+            let want: Vec<&str> = cfg.classes.iter().map(|c| c.name.as_str()).collect();
+            if names != want {
+                return Err(invalid(
+                    "prediction_classes",
+                    format!(
+                        "the class prior was fitted for the classes {names:?}, the config has {want:?}"
+                    ),
+                )
+                .into());
+            }
+            Ok(Some(p))
+        }
+        (PredictionClasses::SpeedPrior, None) => Err(invalid(
+            "prediction_classes",
+            "\"speed_prior\" needs a class prior fitted on eval.class_prior_split (evaluator::runner::evaluate_dataset fits it)".to_owned(),
+        )
+        .into()),
+        _ => Ok(None),
+    }
+}
+
 /// Computes Tables III and IV over all keyframes (see module doc). `prior` is the fitted class
 /// prior that `prediction_classes = "speed_prior"` needs (and other modes ignore).
 pub fn detection_metrics(
@@ -332,24 +363,19 @@ pub fn detection_metrics(
 ) -> Result<DetectionResults, EvalError> {
     cfg.validate()?;
     validate_scores(samples)?;
-    let prior = match (cfg.prediction_classes, prior) {
-        (PredictionClasses::SpeedPrior, Some(p)) => {
-            let names: Vec<&str> = p.classes.iter().map(|c| c.name.as_str()).collect();
-            let want: Vec<&str> = cfg.classes.iter().map(|c| c.name.as_str()).collect();
-            if names != want {
-                return Err(invalid_prior(format!(
-                    "the class prior was fitted for the classes {names:?}, the config has {want:?}"
-                )));
-            }
-            Some(p)
-        }
-        (PredictionClasses::SpeedPrior, None) => {
-            return Err(invalid_prior(
-                "\"speed_prior\" needs a class prior fitted on eval.class_prior_split (evaluator::runner::evaluate_dataset fits it)".to_owned(),
-            ));
-        }
-        _ => None,
-    };
+    // p(class | speed) once per prediction (sample → prediction → class), for every row.
+    let shares: Option<ClassShares> = checked_prior(cfg, prior)?.map(|prior| {
+        samples
+            .iter()
+            .map(|s| {
+                s.preds
+                    .iter()
+                    .map(|p| prior.posterior(p.speed_mps()))
+                    .collect()
+            })
+            .collect()
+    });
+    let shares = shares.as_ref();
     let classes: Vec<ClassAp> = cfg
         .classes
         .iter()
@@ -360,7 +386,7 @@ pub fn detection_metrics(
                 samples,
                 spec,
                 cfg,
-                prior,
+                shares,
                 &cfg.dist_ths_m,
             )
         })
@@ -384,22 +410,22 @@ pub fn detection_metrics(
         class_index: None,
         speed: SpeedFilter::Dynamic,
     };
-    let all_dynamic = score_row(&all, samples, spec, cfg, prior, &cfg.dist_ths_m);
+    let all_dynamic = score_row(&all, samples, spec, cfg, shares, &cfg.dist_ths_m);
     let (t4_index, t4_class) = cfg
         .classes
         .iter()
         .enumerate()
         .find(|(_, c)| c.name == cfg.table4_class)
         .ok_or_else(|| {
-            EvalError::Config(dogm_core::error::ConfigError::Invalid {
-                key: "eval.table4_class".into(),
-                message: format!("{:?} is not a configured class", cfg.table4_class),
-            })
+            invalid(
+                "table4_class",
+                format!("{:?} is not a configured class", cfg.table4_class),
+            )
         })?;
     let t4_row = Row::of_class(t4_class, t4_index, SpeedFilter::Any);
-    let mut table4 = score_row(&t4_row, samples, spec, cfg, prior, &cfg.dist_ths_m);
+    let mut table4 = score_row(&t4_row, samples, spec, cfg, shares, &cfg.dist_ths_m);
     table4.name = format!("{} (all speeds)", t4_class.name);
-    let (g4, p4) = points_for_row(&t4_row, samples, spec, cfg, prior);
+    let (g4, p4) = points_for_row(&t4_row, samples, spec, cfg, shares);
     let table4_ap4 = calc_ap(
         &accumulate(&g4, &p4, AP4_DIST_M),
         cfg.min_recall,

@@ -17,8 +17,8 @@ use labeler::{GtLabels, LabelStats, Labeler, LabelerConfig};
 use serde::{Deserialize, Serialize};
 
 use crate::class_prior::SpeedClassPrior;
-use crate::config::{EvalConfig, PredictionClasses};
-use crate::detection::{GtObject, PredObject, SampleDetections, detection_metrics};
+use crate::config::EvalConfig;
+use crate::detection::{GtObject, PredObject, SampleDetections, checked_prior, detection_metrics};
 use crate::error::{EvalError, RunError};
 use crate::grid_metrics::ConfusionMatrix;
 use crate::results::{MethodResults, Results, data_notes, policy_notes};
@@ -155,6 +155,8 @@ where
     F: FnMut(&SceneGt, Method) -> Result<Vec<KeyframeRun>, RunError>,
 {
     setup.eval.validate()?;
+    // A missing or mismatched class prior is refused before any scene runs.
+    checked_prior(&setup.eval, setup.class_prior.as_ref())?;
     setup.grid.validate().map_err(labeler::LabelError::from)?;
     let labeler = Labeler::new(setup.labeler.clone())?;
     if scenes.is_empty() {
@@ -243,16 +245,12 @@ where
             samples: acc.samples,
         });
     }
-    let mut notes = policy_notes(&setup.grid, &setup.eval, &setup.labeler);
-    if let (PredictionClasses::SpeedPrior, Some(p)) =
-        (setup.eval.prediction_classes, &setup.class_prior)
-    {
-        notes.push(format!(
-            "class prior p(class | speed), fitted on the dynamic annotations of split {:?}: {}",
-            p.split,
-            p.describe()
-        ));
-    }
+    let mut notes = policy_notes(
+        &setup.grid,
+        &setup.eval,
+        &setup.labeler,
+        checked_prior(&setup.eval, setup.class_prior.as_ref())?,
+    );
     notes.extend(data_notes(&method_results, &setup.eval));
     Ok(Results {
         methods: method_results,

@@ -70,17 +70,27 @@ pub struct Results {
 }
 
 /// The policy notes for a run (see [`Results::notes`]).
-pub fn policy_notes(grid: &GridSpec, eval: &EvalConfig, lab: &LabelerConfig) -> Vec<String> {
+pub fn policy_notes(
+    grid: &GridSpec,
+    eval: &EvalConfig,
+    lab: &LabelerConfig,
+    prior: Option<&SpeedClassPrior>,
+) -> Vec<String> {
     let pred = match eval.prediction_classes {
         PredictionClasses::EveryClass => {
-            "class-agnostic predictions: every prediction is a candidate for every class (eval.prediction_classes = \"every_class\")"
+            "class-agnostic predictions: every prediction is a candidate for every class (eval.prediction_classes = \"every_class\")".to_owned()
         }
         PredictionClasses::Labelled => {
-            "predictions with a class count for that class only, unlabelled ones for every class (eval.prediction_classes = \"labelled\")"
+            "predictions with a class count for that class only, unlabelled ones for every class (eval.prediction_classes = \"labelled\")".to_owned()
         }
-        PredictionClasses::SpeedPrior => {
-            "class-agnostic predictions, each a candidate for every class with score confidence × p(class | speed), a Gaussian naive Bayes over ln(speed) fitted on another split (eval.prediction_classes = \"speed_prior\"; beyond the paper)"
-        }
+        PredictionClasses::SpeedPrior => format!(
+            "class-agnostic predictions, each a candidate for every class with score confidence × p(class | speed), a Gaussian naive Bayes over ln(speed) fitted on another split (eval.prediction_classes = \"speed_prior\"; beyond the paper){}",
+            prior.map_or(String::new(), |p| format!(
+                "; class prior p(class | speed), fitted on the dynamic annotations of split {:?}: {}",
+                p.split,
+                p.describe()
+            ))
+        ),
     };
     vec![
         format!(
@@ -98,7 +108,7 @@ pub fn policy_notes(grid: &GridSpec, eval: &EvalConfig, lab: &LabelerConfig) -> 
             grid.extent_m,
             config_name(&eval.nan_velocity)
         ),
-        pred.to_owned(),
+        pred,
         format!(
             "AP: nuScenes devkit accumulate/calc_ap, centre distance < {:?} m, min_recall {}, min_precision {}; class AP = mean over thresholds; mAP = mean over classes",
             eval.dist_ths_m, eval.min_recall, eval.min_precision
@@ -513,7 +523,7 @@ pub fn submission_json(
                     .collect(),
                 _ => all_names.clone(),
             };
-            let speed = p.velocity_mps[0].hypot(p.velocity_mps[1]);
+            let speed = p.speed_mps();
             let yaw = if speed > 0.0 {
                 p.velocity_mps[1].atan2(p.velocity_mps[0])
             } else {

@@ -343,8 +343,11 @@ fn speed_prior_ranks_each_class_by_its_speed_model() -> R {
         r.objects[1].velocity_mps = [0.0, 1.2];
         Ok(vec![r])
     };
-    // Without a fitted prior the mode is refused, naming the key.
-    match evaluate(&s, &[scene()], false, run) {
+    // Without a fitted prior the mode is refused, naming the key, before any scene runs.
+    let never_run = |_: &SceneGt, _: Method| -> Result<Vec<KeyframeRun>, RunError> {
+        panic!("a scene ran although the class prior is missing")
+    };
+    match evaluate(&s, &[scene()], false, never_run) {
         Err(EvalError::Config(dogm_core::error::ConfigError::Invalid { key, .. })) => {
             assert_eq!(key, "eval.prediction_classes")
         }

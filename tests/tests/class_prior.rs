@@ -40,12 +40,9 @@ fn speed_prior_is_fitted_on_train_and_only_reranks_the_classes() {
         prior.classes[0].mean_ln_speed > prior.classes[4].mean_ln_speed,
         "cars are faster than adults: {prior:?}"
     );
-    assert!(
-        speed
-            .notes
-            .iter()
-            .any(|n| n.starts_with("class prior p(class | speed)"))
-    );
+    assert!(speed.notes.iter().any(|n| n.contains(
+        "class prior p(class | speed), fitted on the dynamic annotations of split \"train\""
+    )));
     let (e, s) = (&every.methods[0].detection, &speed.methods[0].detection);
     assert!(
         e.classes.iter().map(|c| c.n_pred).sum::<usize>() > 0,
